@@ -1,0 +1,1 @@
+"""Fitting rod parameters to observed motion (work in progress)."""

@@ -1,0 +1,224 @@
+r"""The ODE for the Fourier coefficients $b(s)$ and its fundamental matrix.
+
+For a mode of angular frequency $\omega = mP$, (4.4) with $\rho(s)$ pointwise (Section 5.3) reads
+
+$$\frac{B(s)}{\omega^2\rho(s)} b'''' + \frac{B'(s)}{\omega^2\rho(s)} b''' + I(s)\, b'' - b = 0,$$
+
+i.e. $y = (b, b', b'', b''')$ solves $y' = A(s) y$ with the companion matrix
+
+$$A(s) = \begin{pmatrix} 0&1&0&0\\ 0&0&1&0\\ 0&0&0&1\\ c_0&0&-c_2&-c_3 \end{pmatrix},\quad
+c_0 = \frac{\omega^2\rho}{B},\ c_2 = \frac{I\omega^2\rho}{B},\ c_3 = \frac{B'}{B}.$$
+
+The equation does not depend on $t$, and all initial conditions of a mode ($\gamma$ for $b_1$,
+$\delta$ for $b_2$, any BVP) share its operator, so one fundamental matrix $\Phi$ ($\Phi' = A\Phi$,
+$\Phi(0) = \mathbb{1}$) per distinct $\omega$ serves them all: $y(s) = \Phi(s)\,y(0)$.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import jax
+import jax.numpy as jnp
+
+
+def coefficients(rod, s, omega2):
+    r"""$(c_0, c_2, c_3)$ of the companion matrix at scalar `s`, for each $\omega^2$ in `omega2`."""
+    if rod.b_prime_mode == "auto":
+        B, dB = jax.jvp(rod.bending_stiffness, (s,), (jnp.ones_like(s),))
+    else:
+        B = rod.bending_stiffness(s)
+        dB = jnp.zeros_like(B) if rod.b_prime_mode == "zero" else rod.b_prime(s)
+    inertia = rod.moment_of_inertia(s)
+    rho = rod.density(s)
+    c0 = omega2 * rho / B
+    return c0, inertia * c0, dB / B + jnp.zeros_like(c0)
+
+
+def _companion_apply(c0, c2, c3, phi):
+    """`A @ phi` for companion matrices, batched over the leading (mode) axis of `phi`."""
+    last = (
+        c0[:, None] * phi[:, 0, :]
+        - c2[:, None] * phi[:, 2, :]
+        - c3[:, None] * phi[:, 3, :]
+    )
+    return jnp.stack([phi[:, 1, :], phi[:, 2, :], phi[:, 3, :], last], axis=1)
+
+
+def continuous_fundamental(rod, omega, save_s, *, solver, rtol, atol, max_steps, adjoint):
+    r"""$\Phi(s)$ of the variable-coefficient ODE, one diffrax solve from 0 to $L$.
+
+    Args:
+        omega: `(n,)` distinct angular frequencies.
+        save_s: `(M,)` arc lengths in $[0, L]$, any order.
+
+    Returns:
+        `(Phi, ok, num_steps)` with `Phi` of shape `(M, n, 4, 4)`.
+    """
+    omega2 = omega**2
+    n = omega.shape[0]
+    dtype = save_s.dtype
+
+    def field(s, phi, args):
+        c0, c2, c3 = coefficients(rod, s, omega2)
+        return _companion_apply(c0, c2, c3, phi)
+
+    order = jnp.argsort(save_s)
+    ts = save_s[order]
+    y0 = jnp.broadcast_to(jnp.eye(4, dtype=dtype), (n, 4, 4))
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        solver,
+        t0=jnp.zeros((), dtype),
+        t1=rod.length.astype(dtype),
+        dt0=None,
+        y0=y0,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+        max_steps=max_steps,
+        adjoint=adjoint,
+        throw=False,
+    )
+    inverse = jnp.argsort(order)
+    phi = sol.ys[inverse]
+    ok = sol.result == diffrax.RESULTS.successful
+    return phi, ok, sol.stats["num_steps"]
+
+
+def frozen_operator(rod, omega, s_points):
+    r"""Companion coefficients frozen at each prefix end $s_i$: three arrays of shape `(N, n)`."""
+    omega2 = omega**2
+    return jax.vmap(lambda s: coefficients(rod, s, omega2))(s_points)
+
+
+_TAYLOR_DEGREE = 12
+_MAX_SQUARINGS = 24
+
+
+def _expm(mat, max_squarings=_MAX_SQUARINGS):
+    r"""Batched $\exp(M)$ of small matrices by scaling and squaring a Taylor polynomial.
+
+    Each matrix is scaled by $2^{-k}$ with its own $k$ so that $\|M 2^{-k}\|_1 \le 1/4$; the degree-12
+    Taylor polynomial is then accurate to $0.25^{13}/13! \approx 10^{-18}$, and $k$ squarings restore
+    it. Unlike a generic `expm`, this has no branches to evaluate under `vmap`, and it is plain
+    differentiable `jnp` (the integer $k$ carries no gradient). A norm beyond
+    $2^{24}/4$ (growth $\gg e^{700}$) gives NaN: the result would overflow anyway.
+    """
+    norm = jnp.max(jnp.sum(jnp.abs(mat), axis=-2), axis=-1)
+    k = jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 0.25))
+    k = jax.lax.stop_gradient(jnp.clip(k, 0, max_squarings))
+    scaled = mat * (2.0**-k)[..., None, None]
+    eye = jnp.eye(mat.shape[-1], dtype=mat.dtype)
+    e = jnp.broadcast_to(eye, mat.shape)
+    for j in range(_TAYLOR_DEGREE, 0, -1):
+        e = eye + jnp.matmul(scaled, e) / j
+    for i in range(max_squarings):
+        e = jnp.where((i < k)[..., None, None], jnp.matmul(e, e), e)
+    too_big = norm > 0.25 * 2.0**max_squarings
+    return jnp.where(too_big[..., None, None], jnp.nan, e)
+
+
+def _balanced_operator(c0, c2, c3, length):
+    r"""$\tilde A = D^{-1} A D$ with $D = \mathrm{diag}(1, \mu, \mu^2, \mu^3)$, and $\mu$.
+
+    $\tilde A$ has entries of size $\mu \approx c_0^{1/4}$ instead of $c_0$, so its norm measures the
+    true growth rate; $\exp(A\sigma) = D \exp(\tilde A \sigma) D^{-1}$.
+    """
+    mu = jnp.maximum(
+        jnp.maximum(jnp.abs(c0) ** 0.25, jnp.sqrt(jnp.abs(c2))),
+        jnp.maximum(jnp.abs(c3), 1.0 / length),
+    )
+    zero = jnp.zeros_like(mu)
+    rows = [
+        [zero, mu, zero, zero],
+        [zero, zero, mu, zero],
+        [zero, zero, zero, mu],
+        [c0 / mu**3, zero, -c2 / mu, -c3],
+    ]
+    a_tilde = jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
+    return a_tilde, mu
+
+
+def squarings_needed(c0, c2, c3, sigma_max, length):
+    """The number of squarings `_expm` needs for the largest prefix (an int, for a static loop)."""
+    a_tilde, _ = _balanced_operator(c0, c2, c3, length)
+    norm = jnp.max(jnp.sum(jnp.abs(a_tilde), axis=-2), axis=-1) * sigma_max[:, None]
+    k = jnp.ceil(jnp.log2(jnp.maximum(jnp.max(norm), 1e-300) / 0.25))
+    return jnp.clip(k, 0, _MAX_SQUARINGS)
+
+
+def prefix_fundamental_expm(c0, c2, c3, sigma, length, max_squarings=_MAX_SQUARINGS):
+    r"""Exact $\Phi_i(\sigma) = \exp(A_i\sigma)$ for frozen coefficients.
+
+    Args:
+        c0, c2, c3: `(N, n)` frozen coefficients (prefix, mode).
+        sigma: `(N, Q)` positions within each prefix.
+
+    Returns:
+        `(N, Q, n, 4, 4)`.
+    """
+    a_tilde, mu = _balanced_operator(c0, c2, c3, length)  # (N, n, 4, 4), (N, n)
+    e = _expm(a_tilde[:, None] * sigma[:, :, None, None, None], max_squarings)
+    d = mu[:, None, :, None] ** jnp.arange(4, dtype=mu.dtype)  # (N, 1, n, 4)
+    return d[..., :, None] * e / d[..., None, :]
+
+
+def prefix_fundamental_diffrax(
+    c0, c2, c3, s_points, unit_x, *, solver, rtol, atol, max_steps, adjoint
+):
+    r"""$\Phi_i(s_i x)$ for frozen coefficients by diffrax, vmapped over prefixes.
+
+    Each prefix is solved in the unit variable $x \in [0, 1]$ ($d\Phi/dx = s_i A_i \Phi$), so all
+    prefixes share the save points `unit_x` (`(Q,)`). Returns `(Phi (N, Q, n, 4, 4), ok, steps)`.
+    """
+    n = c0.shape[1]
+    dtype = s_points.dtype
+    order = jnp.argsort(unit_x)
+    ts = jnp.asarray(unit_x, dtype)[order]
+    inverse = jnp.argsort(order)
+
+    def one(c0_i, c2_i, c3_i, s_i):
+        def field(x, phi, args):
+            return s_i * _companion_apply(c0_i, c2_i, c3_i, phi)
+
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(field),
+            solver,
+            t0=jnp.zeros((), dtype),
+            t1=jnp.ones((), dtype),
+            dt0=None,
+            y0=jnp.broadcast_to(jnp.eye(4, dtype=dtype), (n, 4, 4)),
+            saveat=diffrax.SaveAt(ts=ts),
+            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+            max_steps=max_steps,
+            adjoint=adjoint,
+            throw=False,
+        )
+        return sol.ys[inverse], sol.result == diffrax.RESULTS.successful, sol.stats["num_steps"]
+
+    phi, ok, steps = jax.vmap(one)(c0, c2, c3, s_points)
+    return phi, jnp.all(ok), jnp.max(steps)
+
+
+def bvp_initial_state(bvp, phi_end):
+    r"""The $y(0)$ that meets four two-point conditions, and the condition number of the system.
+
+    Row $j$ of the $4\times4$ system is $e_{k_j}^T$ (condition at 0) or $e_{k_j}^T\Phi(\text{end})$
+    (condition at the end), since $y(\text{end}) = \Phi(\text{end})\,y(0)$: the ODE is linear, so this
+    is exact (no Newton iteration).
+
+    Args:
+        phi_end: `(..., 4, 4)` fundamental matrix at the end.
+
+    Returns:
+        `(y0 (..., 4), cond (...))`.
+    """
+    eye = jnp.eye(4, dtype=phi_end.dtype)
+    rows = []
+    for order, at_end in zip(bvp.orders, bvp.at_end, strict=True):
+        rows.append(phi_end[..., order, :] if at_end else jnp.broadcast_to(eye[order], phi_end.shape[:-1]))
+    mat = jnp.stack(rows, axis=-2)
+    values = jnp.broadcast_to(bvp.values.astype(phi_end.dtype), mat.shape[:-1])
+    y0 = jnp.linalg.solve(mat, values[..., None])[..., 0]
+    sv = jnp.linalg.svd(mat, compute_uv=False)
+    cond = sv[..., 0] / sv[..., -1]
+    return y0, cond

@@ -1,0 +1,201 @@
+r"""Profiles along the rod: functions of arc length $s$ for $R(s)$, $\rho(s)$ and $B(s)$.
+
+Every profile is an `equinox.Module`, so its array fields are pytree leaves that `jax.grad` can
+differentiate (a radius scale, spline values, ...), and every profile is a pure, jittable function of
+`s` (so $B'(s)$ can come from autodiff).
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+
+def _is_concrete(x) -> bool:
+    return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(x))
+
+
+def _scalar(x, name: str) -> Array:
+    arr = jnp.asarray(x, dtype=jnp.result_type(float))
+    if arr.ndim != 0:
+        raise ValueError(f"`{name}` must be a scalar, got shape {arr.shape}.")
+    return arr
+
+
+class AbstractProfile(eqx.Module):
+    """A scalar function of arc length $s$, pure and jittable."""
+
+    @abc.abstractmethod
+    def __call__(self, s: Float[ArrayLike, ""]) -> Float[Array, ""]:
+        raise NotImplementedError
+
+
+class Constant(AbstractProfile):
+    """A constant profile, e.g. `Constant(1.5)` for $\\rho(s) = 1.5$."""
+
+    value: Float[Array, ""]
+
+    def __init__(self, value: float | ArrayLike):
+        self.value = _scalar(value, "value")
+
+    def __call__(self, s):
+        return self.value + jnp.zeros_like(jnp.asarray(s, dtype=jnp.result_type(self.value)))
+
+
+class Exponential(AbstractProfile):
+    r"""$f(s) = \text{scale}\,e^{\text{rate}\cdot s} + \text{offset}$ (e.g. $R = 10e^{-2.8s}$)."""
+
+    scale: Float[Array, ""]
+    rate: Float[Array, ""]
+    offset: Float[Array, ""]
+
+    def __init__(self, scale, rate, offset=0.0):
+        self.scale = _scalar(scale, "scale")
+        self.rate = _scalar(rate, "rate")
+        self.offset = _scalar(offset, "offset")
+
+    def __call__(self, s):
+        return self.scale * jnp.exp(self.rate * s) + self.offset
+
+
+class Sinusoidal(AbstractProfile):
+    r"""$f(s) = \text{amplitude}\,(\sin(\text{frequency}\cdot s + \text{phase}) + \text{offset})$.
+
+    The seed's $R(s) = 3(\sin 9s + 1.3)$ is `Sinusoidal(3.0, 9.0, 0.0, 1.3)`.
+    """
+
+    amplitude: Float[Array, ""]
+    frequency: Float[Array, ""]
+    phase: Float[Array, ""]
+    offset: Float[Array, ""]
+
+    def __init__(self, amplitude, frequency, phase=0.0, offset=0.0):
+        self.amplitude = _scalar(amplitude, "amplitude")
+        self.frequency = _scalar(frequency, "frequency")
+        self.phase = _scalar(phase, "phase")
+        self.offset = _scalar(offset, "offset")
+
+    def __call__(self, s):
+        return self.amplitude * (jnp.sin(self.frequency * s + self.phase) + self.offset)
+
+
+class Gaussian(AbstractProfile):
+    r"""$f(s) = \text{amplitude}\,e^{-((s-\text{centre})/\text{width})^2} + \text{slope}\cdot s
+    + \text{offset}$ (the seed's sperm-cell profile, Figure 6.2)."""
+
+    amplitude: Float[Array, ""]
+    centre: Float[Array, ""]
+    width: Float[Array, ""]
+    slope: Float[Array, ""]
+    offset: Float[Array, ""]
+
+    def __init__(self, amplitude, centre, width, slope=0.0, offset=0.0):
+        self.amplitude = _scalar(amplitude, "amplitude")
+        self.centre = _scalar(centre, "centre")
+        self.width = _scalar(width, "width")
+        self.slope = _scalar(slope, "slope")
+        self.offset = _scalar(offset, "offset")
+
+    def __call__(self, s):
+        z = (s - self.centre) / self.width
+        return self.amplitude * jnp.exp(-(z**2)) + self.slope * s + self.offset
+
+
+class Polynomial(AbstractProfile):
+    r"""$f(s) = \sum_i c_i s^i$ (the appendix's "B entered as a polynomial")."""
+
+    coeffs: Float[Array, " n"]
+
+    def __init__(self, coeffs):
+        coeffs = jnp.asarray(coeffs, dtype=jnp.result_type(float))
+        if coeffs.ndim != 1 or coeffs.shape[0] < 1:
+            raise ValueError(
+                f"`coeffs` must be a non-empty 1-d sequence, got shape {coeffs.shape}."
+            )
+        self.coeffs = coeffs
+
+    def __call__(self, s):
+        return jnp.polyval(self.coeffs[::-1], s)
+
+
+class LogSpline(AbstractProfile):
+    r"""A smooth positive profile: $f(s) = \exp(S(s))$, where $S$ is the natural cubic spline through
+    the values `log_values` at $K$ uniform knots on $[0, \text{length}]$.
+
+    Positive by construction, $C^2$ (so $B' = 4(R'/R)B$ is continuous), and differentiable in its
+    knot values: the parametrisation used when fitting $R(s)$.
+    """
+
+    log_values: Float[Array, " K"]
+    length: Float[Array, ""]
+
+    def __init__(self, log_values, length):
+        log_values = jnp.asarray(log_values, dtype=jnp.result_type(float))
+        if log_values.ndim != 1 or log_values.shape[0] < 2:
+            raise ValueError(
+                f"`log_values` must be 1-d with at least 2 knots, got shape {log_values.shape}."
+            )
+        self.log_values = log_values
+        self.length = _scalar(length, "length")
+
+    def _second_derivatives(self, y, h):
+        k = y.shape[0]
+        if k <= 2:
+            return jnp.zeros_like(y)
+        n = k - 2
+        rhs = 6.0 * (y[2:] - 2.0 * y[1:-1] + y[:-2]) / h**2
+        mat = 4.0 * jnp.eye(n) + jnp.eye(n, k=1) + jnp.eye(n, k=-1)
+        inner = jnp.linalg.solve(mat, rhs)
+        zero = jnp.zeros((1,), y.dtype)
+        return jnp.concatenate([zero, inner, zero])
+
+    def __call__(self, s):
+        y = self.log_values
+        k = y.shape[0]
+        h = self.length / (k - 1)
+        m2 = self._second_derivatives(y, h)
+        idx = jnp.clip(jnp.floor(s / h).astype(jnp.int32), 0, k - 2)
+        a = s - idx * h
+        b = h - a
+        value = (
+            m2[idx] * b**3 / (6 * h)
+            + m2[idx + 1] * a**3 / (6 * h)
+            + (y[idx] / h - m2[idx] * h / 6) * b
+            + (y[idx + 1] / h - m2[idx + 1] * h / 6) * a
+        )
+        return jnp.exp(value)
+
+
+class Function(AbstractProfile):
+    """Any JAX-traceable callable: `fn(s)`, or `fn(s, params)` when `params` (a pytree) is given.
+
+    `params` is differentiable; `fn` itself is static.
+    """
+
+    fn: Callable = eqx.field(static=True)
+    params: Any = None
+
+    def __call__(self, s):
+        if self.params is None:
+            return self.fn(s)
+        return self.fn(s, self.params)
+
+
+def as_profile(x, name: str) -> AbstractProfile:
+    """Coerce a number, a callable or a profile into a profile; anything else is a `ValueError`."""
+    if isinstance(x, AbstractProfile):
+        return x
+    if callable(x):
+        return Function(x)
+    try:
+        return Constant(x)
+    except (TypeError, ValueError) as err:
+        raise ValueError(
+            f"`{name}` must be a number, a callable of s or a jaxrod profile, got {x!r}."
+        ) from err

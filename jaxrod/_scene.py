@@ -1,0 +1,291 @@
+r"""The scene: the rod's structure, the drive (its modes) and the base position.
+
+All parts are `equinox.Module` pytrees. Arrays (lengths, moduli, $\gamma$, $\delta$, $P$, $r_0$, profile
+parameters) are leaves that can be differentiated; choices (scheme, $B'$ treatment, $m$) are static.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._profiles import AbstractProfile, _is_concrete, _scalar, as_profile
+
+SCHEMES = ("continuous", "prefix")
+AMPLITUDES = ("equation", "appendix")
+B_PRIME_MODES = ("auto", "zero", "given")
+
+
+def _check_positive(value, name: str) -> None:
+    if _is_concrete(value):
+        v = float(np.asarray(value))
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"`{name}` must be positive and finite, got {v!r}.")
+
+
+def _vec4(x, name: str) -> Array:
+    arr = jnp.asarray(x, dtype=jnp.result_type(float))
+    if arr.shape != (4,):
+        raise ValueError(
+            f"`{name}` must have exactly 4 entries (the value and first three derivatives at "
+            f"s=0), got {np.asarray(x).tolist() if _is_concrete(x) else arr.shape!r}."
+        )
+    if _is_concrete(arr) and not bool(np.all(np.isfinite(np.asarray(arr)))):
+        raise ValueError(f"`{name}` must be finite, got {np.asarray(arr).tolist()!r}.")
+    return arr
+
+
+class Rod(eqx.Module):
+    r"""The rod's structure (Sections 4.1-4.2 and 5.3 of the seed).
+
+    $I(s) = \pi R(s)^4/4$ (4.6) and, unless `stiffness` is given, $B(s) = E\,I(s)$ (4.5).
+
+    Args:
+        length: $L > 0$.
+        radius: $R(s) > 0$: a number, a callable of `s` or a jaxrod profile.
+        density: $\rho(s) > 0$, likewise. It enters (4.4) pointwise (derivatives of $\rho$ are
+            neglected, as Section 5.3 says).
+        youngs_modulus: $E > 0$.
+        stiffness: optional $B(s)$ given directly (then $E$ is not used for $B$), e.g. the appendix's
+            `Polynomial` coefficients.
+        b_prime: `"auto"` ($B'$ by autodiff of $B$), `"zero"` (drop the $B'$ term), or a profile or
+            callable giving $B'(s)$ by hand (as the appendix does).
+    """
+
+    length: Float[Array, ""]
+    radius: AbstractProfile
+    density: AbstractProfile
+    youngs_modulus: Float[Array, ""]
+    stiffness: AbstractProfile | None
+    b_prime_mode: str = eqx.field(static=True)
+    b_prime: AbstractProfile | None
+
+    def __init__(
+        self,
+        length,
+        radius,
+        density=1.0,
+        youngs_modulus=1.0,
+        *,
+        stiffness=None,
+        b_prime="auto",
+    ):
+        self.length = _scalar(length, "length")
+        _check_positive(self.length, "length")
+        self.radius = as_profile(radius, "radius")
+        self.density = as_profile(density, "density")
+        self.youngs_modulus = _scalar(youngs_modulus, "youngs_modulus")
+        _check_positive(self.youngs_modulus, "youngs_modulus")
+        self.stiffness = None if stiffness is None else as_profile(stiffness, "stiffness")
+        if isinstance(b_prime, str):
+            if b_prime not in ("auto", "zero"):
+                raise ValueError(
+                    f"`b_prime` must be 'auto', 'zero' or a profile/callable, got {b_prime!r}."
+                )
+            self.b_prime_mode = b_prime
+            self.b_prime = None
+        else:
+            self.b_prime_mode = "given"
+            self.b_prime = as_profile(b_prime, "b_prime")
+
+    def moment_of_inertia(self, s):
+        r"""$I(s) = \pi R(s)^4 / 4$ (4.6)."""
+        return jnp.pi * self.radius(s) ** 4 / 4
+
+    def bending_stiffness(self, s):
+        r"""$B(s)$: given, or $E\,I(s)$."""
+        if self.stiffness is not None:
+            return self.stiffness(s)
+        return self.youngs_modulus * self.moment_of_inertia(s)
+
+
+def _parse_location(loc, name):
+    if isinstance(loc, str):
+        key = loc.strip().lower()
+        if key in ("0", "base", "start"):
+            return False
+        if key in ("l", "end", "tip"):
+            return True
+    elif isinstance(loc, (int, float)) and loc == 0:
+        return False
+    raise ValueError(f"`{name}` location must be '0' or 'L', got {loc!r}.")
+
+
+class BVP(eqx.Module):
+    r"""Four two-point conditions on $b$ (Section 4.5, Appendix A.2): $b^{(k)}(0 \text{ or } L) = v$.
+
+    Args:
+        conditions: four `(order, "0" | "L", value)` triples, order in 0..3. The appendix's
+            `((0, "0", 0.5), (0, "L", 0.5), (1, "0", 0.0), (1, "L", -2.0))`.
+
+    In the prefix scheme, "L" means the end of each prefix, as in the appendix (its `solve_bvp`
+    runs on $[0, s_i]$).
+    """
+
+    orders: tuple[int, ...] = eqx.field(static=True)
+    at_end: tuple[bool, ...] = eqx.field(static=True)
+    values: Float[Array, " 4"]
+
+    def __init__(self, conditions):
+        conditions = list(conditions)
+        if len(conditions) != 4:
+            raise ValueError(
+                f"`bvp` needs exactly four conditions, got {len(conditions)}: {conditions!r}."
+            )
+        orders, ends, values = [], [], []
+        for i, cond in enumerate(conditions):
+            if len(cond) != 3:
+                raise ValueError(
+                    f"`bvp` condition {i} must be (order, '0' or 'L', value), got {cond!r}."
+                )
+            order, loc, value = cond
+            if not (isinstance(order, (int, np.integer)) and 0 <= int(order) <= 3):
+                raise ValueError(f"`bvp` condition {i} order must be 0..3, got {order!r}.")
+            orders.append(int(order))
+            ends.append(_parse_location(loc, f"bvp condition {i}"))
+            values.append(value)
+        if len(set(zip(orders, ends, strict=True))) != 4:
+            raise ValueError(f"`bvp` conditions repeat a (order, location) pair: {conditions!r}.")
+        self.orders = tuple(orders)
+        self.at_end = tuple(ends)
+        self.values = jnp.stack([jnp.asarray(v, dtype=jnp.result_type(float)) for v in values])
+
+
+class Mode(eqx.Module):
+    r"""One Fourier mode of the drive, with frequency multiplier $m$ (a real number, not a count).
+
+    $\theta$ gains $a_1(s)\cos(mPt) + a_2(s)\sin(mPt)$ with $a_i = -b_i''/(m^2P^2\rho)$ (4.9), where
+    $b_1$ starts from $\gamma = (b_1, b_1', b_1'', b_1''')(0)$ and $b_2$ from $\delta$ (4.12-4.13);
+    or, with `bvp`, both satisfy two-point conditions (`bvp_sin`, if given, is used for $b_2$).
+    """
+
+    m: float = eqx.field(static=True)
+    gamma: Float[Array, " 4"] | None
+    delta: Float[Array, " 4"] | None
+    bvp: BVP | None
+    bvp_sin: BVP | None
+
+    def __init__(self, m, gamma=None, delta=None, *, bvp=None, bvp_sin=None):
+        try:
+            m = float(m)
+        except TypeError as err:
+            raise ValueError(f"`m` must be a real number, got {m!r}.") from err
+        if not (math.isfinite(m) and m > 0):
+            raise ValueError(f"`m` must be positive and finite, got {m!r}.")
+        self.m = m
+        if bvp is None:
+            if bvp_sin is not None:
+                raise ValueError("`bvp_sin` needs `bvp` (the conditions for b1) as well.")
+            if gamma is None or delta is None:
+                raise ValueError(
+                    "A mode needs initial conditions `gamma` and `delta` (or `bvp`), got "
+                    f"gamma={gamma!r}, delta={delta!r}."
+                )
+            self.gamma = _vec4(gamma, "gamma")
+            self.delta = _vec4(delta, "delta")
+            self.bvp = None
+            self.bvp_sin = None
+        else:
+            if gamma is not None or delta is not None:
+                raise ValueError("Give either `gamma`/`delta` or `bvp` for a mode, not both.")
+            self.gamma = None
+            self.delta = None
+            self.bvp = bvp if isinstance(bvp, BVP) else BVP(bvp)
+            if bvp_sin is None:
+                self.bvp_sin = self.bvp
+            else:
+                self.bvp_sin = bvp_sin if isinstance(bvp_sin, BVP) else BVP(bvp_sin)
+
+    @property
+    def is_bvp(self) -> bool:
+        return self.bvp is not None
+
+
+class Drive(eqx.Module):
+    r"""The periodic drive: frequency $P$ and the modes of (3.18)."""
+
+    P: Float[Array, ""]
+    modes: tuple[Mode, ...]
+
+    def __init__(self, P, modes):
+        self.P = _scalar(P, "P")
+        _check_positive(self.P, "P")
+        if isinstance(modes, Mode):
+            modes = (modes,)
+        modes = tuple(modes)
+        if len(modes) == 0:
+            raise ValueError("`modes` must contain at least one jaxrod.Mode, got none.")
+        for i, mode in enumerate(modes):
+            if not isinstance(mode, Mode):
+                raise ValueError(f"`modes[{i}]` must be a jaxrod.Mode, got {mode!r}.")
+        self.modes = modes
+
+
+class Settings(eqx.Module):
+    """Default solve settings carried by a scene (each can be overridden per `simulate` call)."""
+
+    scheme: str = eqx.field(static=True, default="continuous")
+    amplitude: str = eqx.field(static=True, default="equation")
+    points: int = eqx.field(static=True, default=600)
+    frames: int = eqx.field(static=True, default=368)
+    t_end: float = eqx.field(static=True, default=5.0)
+
+    def __check_init__(self):
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"`scheme` must be one of {SCHEMES}, got {self.scheme!r}.")
+        if self.amplitude not in AMPLITUDES:
+            raise ValueError(f"`amplitude` must be one of {AMPLITUDES}, got {self.amplitude!r}.")
+        if not (isinstance(self.points, (int, np.integer)) and self.points >= 1):
+            raise ValueError(
+                f"`points` must be an integer >= 1 (the rod then has points+1 output points, "
+                f"the base included), got {self.points!r}."
+            )
+        if not (isinstance(self.frames, (int, np.integer)) and self.frames >= 1):
+            raise ValueError(f"`frames` must be an integer >= 1, got {self.frames!r}.")
+        if not (math.isfinite(self.t_end) and self.t_end >= 0):
+            raise ValueError(f"`t_end` must be finite and >= 0, got {self.t_end!r}.")
+
+
+class Scene(eqx.Module):
+    """A rod, its drive and its base position $r_0$: everything `jaxrod.simulate` needs.
+
+    `base_angle` rotates the whole rod rigidly about its base: $\theta \to \theta_0 + \theta$ (the
+    modes of (3.18) have zero time-mean, so a rod whose base does not point along $+x$ needs it).
+
+    Example:
+        >>> import jaxrod
+        >>> scene = jaxrod.Scene(
+        ...     rod=jaxrod.Rod(length=2.0, radius=jaxrod.Exponential(10.0, -2.8),
+        ...                    density=1.5, youngs_modulus=0.16e9),
+        ...     drive=jaxrod.Drive(P=1.3, modes=[jaxrod.Mode(5, [-0.3, 5, -5, 0.3],
+        ...                                                  [5, -2, 0.1, -0.5])]),
+        ... )
+    """
+
+    rod: Rod
+    drive: Drive
+    base: Float[Array, " 2"]
+    base_angle: Float[Array, ""]
+    settings: Settings = eqx.field(static=True)
+    name: str = eqx.field(static=True)
+
+    def __init__(self, rod, drive, base=(0.0, 0.0), settings=None, name="", base_angle=0.0):
+        if not isinstance(rod, Rod):
+            raise ValueError(f"`rod` must be a jaxrod.Rod, got {rod!r}.")
+        if not isinstance(drive, Drive):
+            raise ValueError(f"`drive` must be a jaxrod.Drive, got {drive!r}.")
+        self.rod = rod
+        self.drive = drive
+        base = jnp.asarray(base, dtype=jnp.result_type(float))
+        if base.shape != (2,):
+            raise ValueError(f"`base` must be a 2-vector (x, y), got shape {base.shape}.")
+        if _is_concrete(base) and not bool(np.all(np.isfinite(np.asarray(base)))):
+            raise ValueError(f"`base` must be finite, got {np.asarray(base).tolist()!r}.")
+        self.base = base
+        self.base_angle = _scalar(base_angle, "base_angle")
+        self.settings = Settings() if settings is None else settings
+        self.name = name

@@ -1,0 +1,126 @@
+r"""A uniform rod against the closed form (3.33) with $\alpha_\pm$, in both schemes.
+
+For constant R, rho, E the mode ODE has constant coefficients, so
+$b = \sum_k c_k e^{\lambda_k s}$ over $\lambda = \pm\alpha_+, \pm\alpha_-$ is exact, and both
+schemes
+must reproduce it (a prefix with frozen coefficients is then the same rod). The issue asks for b,
+theta and r to ~1e-10: b and theta are held to 1e-10 of their scale (max(1, max|.|)), r to 1e-10 L
+(r from adaptive quadrature of the exact theta, accurate to ~1e-13).
+"""
+
+import inspect
+
+import diffrax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import reference as ref
+
+import jaxrod
+from jaxrod import _ode
+
+S = np.linspace(0.0, ref.L, ref.N_POINTS)
+T = np.linspace(0.0, ref.T_END, ref.N_FRAMES)
+BASE = (0.3, -0.2)
+B0 = ref.E * np.pi / 4
+INERTIA = np.pi / 4
+
+
+def _scale(x):
+    return max(1.0, float(np.max(np.abs(x))))
+
+
+@pytest.fixture(scope="module")
+def closed_form():
+    mode = ref.RefMode(ref.M, ref.GAMMA3, ref.DELTA3)
+    return ref.closed_form_uniform(ref.L, 1.0, ref.RHO, ref.E, ref.P, [mode], S, T, base=BASE)
+
+
+def _uniform_scene():
+    rod = jaxrod.Rod(ref.L, radius=1.0, density=ref.RHO, youngs_modulus=ref.E)
+    return jaxrod.Scene(rod, jaxrod.Drive(ref.P, [jaxrod.Mode(ref.M, ref.GAMMA3, ref.DELTA3)]),
+                        base=BASE)
+
+
+_RESULTS = {}
+
+
+def _result(scheme):
+    if scheme not in _RESULTS:
+        _RESULTS[scheme] = jaxrod.simulate(_uniform_scene(), scheme=scheme, s=S, t=T)
+    return _RESULTS[scheme]
+
+
+@pytest.mark.parametrize("scheme", ["continuous", "prefix"])
+def test_uniform_rod_theta_kappa_r(closed_form, scheme):
+    res = _result(scheme)
+    assert bool(res.validity.ok)
+    cf = closed_form
+    err_theta = np.max(np.abs(np.asarray(res.theta) - cf.theta))
+    err_kappa = np.max(np.abs(np.asarray(res.kappa) - cf.kappa))
+    err_r = np.max(np.abs(np.asarray(res.r) - cf.r))
+    err_tip = np.max(np.abs(np.asarray(res.tip) - cf.r[:, -1]))
+    assert err_theta <= 1e-10 * _scale(cf.theta), err_theta
+    assert err_kappa <= 1e-10 * _scale(cf.kappa), err_kappa
+    assert err_r <= 1e-10 * ref.L, err_r
+    assert err_tip <= 1e-10 * ref.L, err_tip
+    np.testing.assert_array_equal(np.asarray(res.s), S)
+    np.testing.assert_array_equal(np.asarray(res.t), T)
+    # the base is r0 at every frame
+    np.testing.assert_allclose(np.asarray(res.r)[:, 0], np.broadcast_to(BASE, (len(T), 2)),
+                               rtol=0, atol=1e-15)
+
+
+def test_schemes_agree_for_uniform_rod():
+    a, b = _result("continuous"), _result("prefix")
+    assert np.max(np.abs(np.asarray(a.theta) - np.asarray(b.theta))) <= 2e-10 * _scale(a.theta)
+    assert np.max(np.abs(np.asarray(a.r) - np.asarray(b.r))) <= 2e-10 * ref.L
+
+
+def test_theta_is_not_trivially_small(closed_form):
+    """The scene is meaningful: |theta| ~ 1 rad, so r depends non-linearly on theta."""
+    assert 0.5 < np.max(np.abs(closed_form.theta)) < 1.5
+
+
+def _closed_form_phi(s):
+    """Phi(s) (N, 4, 4) of the uniform rod: column j from the unit initial condition e_j."""
+    roots = ref.uniform_roots(ref.M, ref.P, ref.RHO, B0, INERTIA)
+    cols = [ref.closed_form_derivs(s, roots, np.eye(4)[j]) for j in range(4)]  # (4, N) each
+    return np.stack(cols, axis=-1).transpose(1, 0, 2)
+
+
+def test_fundamental_matrix_continuous_is_closed_form():
+    """b and its derivatives (the state y = Phi y0 the core solves for) against (3.33).
+
+    `jaxrod.simulate` does not return b, so this checks the core's ODE module directly.
+    """
+    rod = _uniform_scene().rod
+    omega = jnp.asarray([ref.M * ref.P])
+    defaults = inspect.signature(jaxrod.simulate).parameters  # the tolerances simulate uses
+    phi, ok, _ = _ode.continuous_fundamental(
+        rod, omega, jnp.asarray(S), solver=diffrax.Dopri8(), rtol=defaults["rtol"].default,
+        atol=defaults["atol"].default, max_steps=defaults["max_steps"].default,
+        adjoint=diffrax.RecursiveCheckpointAdjoint())
+    assert bool(ok)
+    want = _closed_form_phi(S)
+    got = np.asarray(phi)[:, 0]
+    for ic in (ref.GAMMA3, ref.DELTA3):
+        y_got = got @ np.asarray(ic)
+        y_want = want @ np.asarray(ic)
+        for k in range(4):
+            assert np.max(np.abs(y_got[:, k] - y_want[:, k])) <= 1e-10 * _scale(y_want[:, k]), k
+
+
+def test_fundamental_matrix_prefix_is_closed_form():
+    rod = _uniform_scene().rod
+    omega = jnp.asarray([ref.M * ref.P])
+    pts = jnp.asarray(S[1:])
+    c0, c2, c3 = _ode.frozen_operator(rod, omega, pts)
+    phi = _ode.prefix_fundamental_expm(c0, c2, c3, pts[:, None], rod.length)  # (N, 1, 1, 4, 4)
+    got = np.asarray(phi)[:, 0, 0]
+    want = _closed_form_phi(S[1:])
+    for ic in (ref.GAMMA3, ref.DELTA3):
+        y_got = got @ np.asarray(ic)
+        y_want = want @ np.asarray(ic)
+        for k in range(4):
+            assert np.max(np.abs(y_got[:, k] - y_want[:, k])) <= 1e-10 * _scale(y_want[:, k]), k

@@ -1,0 +1,141 @@
+r"""The b the core computes solves (4.4): residual by finite differences of the returned state.
+
+The core's state is $y = \Phi(s)\,y_0$ with $y = (b, b', b'', b''')$. On a 9-point stencil
+(spacing h = 0.02) an 8th-order central difference gives $y_k'$; then
+
+- $D y_k - y_{k+1}$ (k = 0, 1, 2): the four components are derivatives of one function;
+- $\frac{B}{w^2\rho} D b''' + \frac{B'}{w^2\rho} b''' + I b'' - b$: the residual of (4.4), with
+  $B, B', I, \rho$ evaluated by the independent reference (`tests/reference.py`), not by the core.
+
+Tolerance: the stencil's truncation error is
+$h^8 |y^{(9)}|/630 \approx h^8\lambda^8/630 \approx 10^{-12}$
+(relative, growth rate $\lambda < 5$ here); interpolation noise of the adaptive solve (rtol ~1e-11)
+is amplified by ~1/h to ~1e-9. 1e-7 of the terms' magnitude leaves a 100x margin, while a wrong
+coefficient (e.g. a dropped B' term, checked below) gives a residual of order 1e-2.
+"""
+
+import inspect
+
+import diffrax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import reference as ref
+
+import jaxrod
+from jaxrod import _ode
+
+H = 0.02
+STENCIL = np.arange(-4, 5) * H
+D1 = np.array([1 / 280, -4 / 105, 1 / 5, -4 / 5, 0.0, 4 / 5, -1 / 5, 4 / 105, -1 / 280]) / H
+CENTRES = np.array([0.3, 0.7, 1.0, 1.4, 1.7])
+W = ref.M * ref.P
+
+# a tapered rod with varying density and the exact B' (B'/B = 4 * rate)
+REF_ROD = ref.RefRod(
+    ref.L, radius=lambda s: np.exp(ref.TAPER * s),
+    radius_prime=lambda s: ref.TAPER * np.exp(ref.TAPER * s),
+    density=lambda s: ref.RHO * np.exp(0.2 * s), youngs_modulus=ref.E,
+    density_prime=lambda s: 0.2 * ref.RHO * np.exp(0.2 * s),
+)
+
+
+def _core_rod(b_prime="auto"):
+    return jaxrod.Rod(ref.L, radius=jaxrod.Exponential(1.0, ref.TAPER),
+                      density=jaxrod.Exponential(ref.RHO, 0.2), youngs_modulus=ref.E,
+                      b_prime=b_prime)
+
+
+def _residuals(y, coeffs_at_centre, drop_bprime=False):
+    """y: (n_centres, 9, 4, 4) states on the stencils (last axis: the 4 unit ICs).
+
+    Returns (max relative derivative-chain mismatch, max relative ODE residual).
+    """
+    dy = np.einsum("j,cjkq->ckq", D1, y)  # (c, 4, 4): d/ds of each component at the centres
+    yc = y[:, 4]
+    chain = 0.0
+    for k in range(3):
+        scale = np.max(np.abs(yc[:, k + 1])) + 1e-300
+        chain = max(chain, np.max(np.abs(dy[:, k] - yc[:, k + 1])) / scale)
+    worst = 0.0
+    for c, (B, dB, rho, inertia) in enumerate(coeffs_at_centre):
+        if drop_bprime:
+            dB = 0.0
+        w2rho = W**2 * rho
+        terms = [B / w2rho * dy[c, 3], dB / w2rho * yc[c, 3], inertia * yc[c, 2], -yc[c, 0]]
+        res = sum(terms)
+        mag = sum(np.abs(x) for x in terms)
+        worst = max(worst, np.max(np.abs(res) / mag))
+    return chain, worst
+
+
+def _ref_coeffs(points):
+    return [(REF_ROD.B(x), REF_ROD.dB(x), REF_ROD.density(x), REF_ROD.inertia(x)) for x in points]
+
+
+@pytest.fixture(scope="module")
+def continuous_states():
+    defaults = inspect.signature(jaxrod.simulate).parameters
+    pts = (CENTRES[:, None] + STENCIL[None, :]).ravel()
+    phi, ok, _ = _ode.continuous_fundamental(
+        _core_rod(), jnp.asarray([W]), jnp.asarray(pts), solver=diffrax.Dopri8(),
+        rtol=defaults["rtol"].default, atol=defaults["atol"].default,
+        max_steps=defaults["max_steps"].default, adjoint=diffrax.RecursiveCheckpointAdjoint())
+    assert bool(ok)
+    return np.asarray(phi)[:, 0].reshape(len(CENTRES), len(STENCIL), 4, 4)
+
+
+def test_continuous_state_solves_the_ode(continuous_states):
+    chain, residual = _residuals(continuous_states, _ref_coeffs(CENTRES))
+    assert chain <= 1e-7, chain
+    assert residual <= 1e-7, residual
+
+
+def test_residual_detects_a_missing_bprime_term(continuous_states):
+    """The same check with B' dropped from the residual fails by orders of magnitude: the test has
+    the power to see a wrong coefficient."""
+    _, residual = _residuals(continuous_states, _ref_coeffs(CENTRES), drop_bprime=True)
+    assert residual > 1e-4, residual
+
+
+def test_continuous_state_without_bprime_solves_the_reduced_ode():
+    """b_prime="zero" solves (4.4) without the B' b''' term."""
+    defaults = inspect.signature(jaxrod.simulate).parameters
+    pts = (CENTRES[:, None] + STENCIL[None, :]).ravel()
+    phi, ok, _ = _ode.continuous_fundamental(
+        _core_rod("zero"), jnp.asarray([W]), jnp.asarray(pts), solver=diffrax.Dopri8(),
+        rtol=defaults["rtol"].default, atol=defaults["atol"].default,
+        max_steps=defaults["max_steps"].default, adjoint=diffrax.RecursiveCheckpointAdjoint())
+    y = np.asarray(phi)[:, 0].reshape(len(CENTRES), len(STENCIL), 4, 4)
+    chain, residual = _residuals(y, _ref_coeffs(CENTRES), drop_bprime=True)
+    assert chain <= 1e-7 and residual <= 1e-7, (chain, residual)
+
+
+def test_prefix_states_solve_the_frozen_ode():
+    """Prefix i: constant coefficients frozen at s_i (reference values), on [0, s_i]."""
+    prefixes = np.array([0.8, 1.5, 2.0])
+    rod = _core_rod()
+    c0, c2, c3 = _ode.frozen_operator(rod, jnp.asarray([W]), jnp.asarray(prefixes))
+    # stencils centred in the middle and near the end of each prefix
+    centres = np.stack([0.5 * prefixes, prefixes - 4 * H], axis=1)  # (3, 2)
+    sigma = (centres[:, :, None] + STENCIL[None, None, :]).reshape(len(prefixes), -1)
+    phi = _ode.prefix_fundamental_expm(c0, c2, c3, jnp.asarray(sigma), rod.length)
+    y = np.asarray(phi)[:, :, 0].reshape(len(prefixes), 2, len(STENCIL), 4, 4)
+    for i, si in enumerate(prefixes):
+        frozen = _ref_coeffs([si])[0]
+        chain, residual = _residuals(y[i], [frozen, frozen])
+        assert chain <= 1e-7 and residual <= 1e-7, (si, chain, residual)
+
+
+def test_kappa_is_dtheta_ds():
+    """Public outputs: kappa equals the s-derivative of theta (continuous scheme, rho(s) varying, so
+    the rho' part of d/ds[-b''/(w^2 rho)] matters)."""
+    scene = jaxrod.Scene(_core_rod(), jaxrod.Drive(ref.P, [jaxrod.Mode(ref.M, ref.GAMMA,
+                                                                       ref.DELTA)]))
+    pts = (CENTRES[:, None] + STENCIL[None, :]).ravel()
+    t = np.linspace(0.0, ref.T_END, ref.N_FRAMES)
+    res = jaxrod.simulate(scene, scheme="continuous", s=pts, t=t, outputs=("theta", "kappa"))
+    theta = np.asarray(res.theta).reshape(len(t), len(CENTRES), len(STENCIL))
+    kappa = np.asarray(res.kappa).reshape(len(t), len(CENTRES), len(STENCIL))[:, :, 4]
+    fd = np.einsum("j,tcj->tc", D1, theta)
+    assert np.max(np.abs(fd - kappa)) <= 1e-7 * max(1.0, np.max(np.abs(kappa)))
