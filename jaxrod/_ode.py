@@ -62,6 +62,9 @@ def continuous_fundamental(rod, omega, save_s, *, solver, rtol, atol, max_steps,
         c0, c2, c3 = coefficients(rod, s, omega2)
         return _companion_apply(c0, c2, c3, phi)
 
+    length = rod.length.astype(dtype)
+    # Quadrature nodes computed as left + width * x can round a hair past L.
+    save_s = jnp.clip(save_s, 0.0, length)
     order = jnp.argsort(save_s)
     ts = save_s[order]
     y0 = jnp.broadcast_to(jnp.eye(4, dtype=dtype), (n, 4, 4))
@@ -69,7 +72,7 @@ def continuous_fundamental(rod, omega, save_s, *, solver, rtol, atol, max_steps,
         diffrax.ODETerm(field),
         solver,
         t0=jnp.zeros((), dtype),
-        t1=rod.length.astype(dtype),
+        t1=length,
         dt0=None,
         y0=y0,
         saveat=diffrax.SaveAt(ts=ts),

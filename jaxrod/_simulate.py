@@ -509,6 +509,11 @@ def _as_points(x, name, minimum):
     return arr
 
 
+def default_tolerances(dtype) -> tuple[float, float]:
+    """The ODE solver's default (rtol, atol) for a float dtype."""
+    return (1e-6, 1e-8) if jnp.finfo(dtype).bits < 64 else (1e-13, 1e-14)
+
+
 def simulate(
     scene: Scene,
     *,
@@ -519,8 +524,8 @@ def simulate(
     outputs=OUTPUTS,
     throw: bool = True,
     solver=None,
-    rtol: float = 1e-13,
-    atol: float = 1e-14,
+    rtol: float | None = None,
+    atol: float | None = None,
     max_steps: int = 16384,
     adjoint=None,
     prefix_method: str = "expm",
@@ -554,7 +559,7 @@ def simulate(
             result is returned and `result.validity.ok` is false.
         solver, rtol, atol, max_steps, adjoint: passed to `diffrax.diffeqsolve` (continuous scheme,
             or `prefix_method="diffrax"`). Defaults: `diffrax.Dopri8()`, `PIDController(rtol,
-            atol)`, `diffrax.RecursiveCheckpointAdjoint()` (use `diffrax.ForwardMode()` for
+            atol)` with rtol, atol = 1e-13, 1e-14 in float64 (1e-6, 1e-8 in float32), `diffrax.RecursiveCheckpointAdjoint()` (use `diffrax.ForwardMode()` for
             `jax.jacfwd`). A stiff scene may use `diffrax.Kvaerno5()`.
         prefix_method: `"expm"` (exact) or `"diffrax"`.
         quad_nodes, quad_panels: Gauss–Legendre nodes per panel and panels per interval
@@ -599,6 +604,9 @@ def simulate(
     if kappa_limit <= 0:
         raise ValueError(f"`kappa_limit` must be positive, got {kappa_limit!r}.")
     dtype = jnp.result_type(float)
+    default_rtol, default_atol = default_tolerances(dtype)
+    rtol = default_rtol if rtol is None else rtol
+    atol = default_atol if atol is None else atol
     concrete = _is_concrete(scene)
     L = float(scene.rod.length) if concrete else None
 
@@ -610,7 +618,8 @@ def simulate(
         s_np = _as_points(s, "s", 2)
         if np.any(np.diff(s_np) <= 0):
             raise ValueError(f"`s` must be strictly increasing, got {s_np[:8]!r}...")
-        if concrete and (s_np[0] < 0 or s_np[-1] > L * (1 + 1e-12)):
+        rel = 16 * float(jnp.finfo(jnp.result_type(float)).eps)
+        if concrete and (s_np[0] < 0 or s_np[-1] > L * (1 + rel)):
             raise ValueError(
                 f"`s` must lie in [0, L] = [0, {L:g}], got range [{s_np[0]:g}, {s_np[-1]:g}]."
             )
@@ -625,7 +634,7 @@ def simulate(
         _validate_scene(scene, s_np)
 
     if quad_nodes is None:
-        quad_nodes = 4 if scheme == "continuous" else 8
+        quad_nodes = 3 if scheme == "continuous" else 8
     auto = quad_panels is None
     if auto:
         n_int = max(len(s_np) - 1, 1)

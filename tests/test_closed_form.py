@@ -17,6 +17,7 @@ import pytest
 import reference as ref
 
 import jaxrod
+from jaxrod import _simulate
 from jaxrod import _ode
 
 S = np.linspace(0.0, ref.L, ref.N_POINTS)
@@ -98,8 +99,8 @@ def test_fundamental_matrix_continuous_is_closed_form():
     omega = jnp.asarray([ref.M * ref.P])
     defaults = inspect.signature(jaxrod.simulate).parameters  # the tolerances simulate uses
     phi, ok, _ = _ode.continuous_fundamental(
-        rod, omega, jnp.asarray(S), solver=diffrax.Dopri8(), rtol=defaults["rtol"].default,
-        atol=defaults["atol"].default, max_steps=defaults["max_steps"].default,
+        rod, omega, jnp.asarray(S), solver=diffrax.Dopri8(), rtol=_simulate.default_tolerances(jnp.float64)[0],
+        atol=_simulate.default_tolerances(jnp.float64)[1], max_steps=defaults["max_steps"].default,
         adjoint=diffrax.RecursiveCheckpointAdjoint())
     assert bool(ok)
     want = _closed_form_phi(S)

@@ -23,6 +23,7 @@ import pytest
 import reference as ref
 
 import jaxrod
+from jaxrod import _simulate
 from jaxrod import _ode
 
 H = 0.02
@@ -79,7 +80,7 @@ def continuous_states():
     pts = (CENTRES[:, None] + STENCIL[None, :]).ravel()
     phi, ok, _ = _ode.continuous_fundamental(
         _core_rod(), jnp.asarray([W]), jnp.asarray(pts), solver=diffrax.Dopri8(),
-        rtol=defaults["rtol"].default, atol=defaults["atol"].default,
+        rtol=_simulate.default_tolerances(jnp.float64)[0], atol=_simulate.default_tolerances(jnp.float64)[1],
         max_steps=defaults["max_steps"].default, adjoint=diffrax.RecursiveCheckpointAdjoint())
     assert bool(ok)
     return np.asarray(phi)[:, 0].reshape(len(CENTRES), len(STENCIL), 4, 4)
@@ -104,7 +105,7 @@ def test_continuous_state_without_bprime_solves_the_reduced_ode():
     pts = (CENTRES[:, None] + STENCIL[None, :]).ravel()
     phi, ok, _ = _ode.continuous_fundamental(
         _core_rod("zero"), jnp.asarray([W]), jnp.asarray(pts), solver=diffrax.Dopri8(),
-        rtol=defaults["rtol"].default, atol=defaults["atol"].default,
+        rtol=_simulate.default_tolerances(jnp.float64)[0], atol=_simulate.default_tolerances(jnp.float64)[1],
         max_steps=defaults["max_steps"].default, adjoint=diffrax.RecursiveCheckpointAdjoint())
     y = np.asarray(phi)[:, 0].reshape(len(CENTRES), len(STENCIL), 4, 4)
     chain, residual = _residuals(y, _ref_coeffs(CENTRES), drop_bprime=True)
