@@ -87,3 +87,61 @@ def embedded_error(theta_left, theta_gauss, theta_right, width, nodes: int):
     wdiff = jnp.concatenate([-we[:1], wg - we[1:-1], -we[-1:]])
     d = integrate_direction(th, wdiff)
     return width * jnp.sqrt(jnp.sum(d**2, axis=-1))
+
+
+def grid_weights(points: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
+    r"""Cumulative-quadrature weights on a sorted grid, from local interpolation (numpy, once).
+
+    For each interval $[x_j, x_{j+1}]$, the integral of the polynomial interpolating the `order`
+    grid values nearest to it (a stencil centred on the interval where the grid allows):
+    $\int_{x_j}^{x_{j+1}} f \approx \sum_m W_{jm} f(x_{i_{jm}})$, with error
+    $O(h^{\text{order}+1} f^{(\text{order})})$ per interval. No evaluation off the grid is needed, so
+    when the output grid already resolves $\theta$ the quadrature costs nothing beyond the outputs.
+
+    Returns:
+        `(weights, index)`, both of shape `(len(points) - 1, order)`.
+    """
+    x = np.asarray(points, dtype=np.float64)
+    n = x.size
+    if n < order:
+        raise ValueError(f"grid quadrature of order {order} needs >= {order} points, got {n}.")
+    half = order // 2
+    start = np.clip(np.arange(n - 1) - (half - 1), 0, n - order)
+    index = start[:, None] + np.arange(order)[None, :]
+    gl_x, gl_w = np.polynomial.legendre.leggauss(order)
+    nodes = x[index]  # (n-1, order)
+    a, b = x[:-1, None], x[1:, None]
+    centre = (nodes[:, :1] + nodes[:, -1:]) / 2
+    scale = (nodes[:, -1:] - nodes[:, :1]) / 2
+    vander = np.polynomial.legendre.legvander((nodes - centre) / scale, order - 1)  # (j, pt, deg)
+    # moments of the Legendre basis over [a, b], exactly by Gauss–Legendre (degree < 2*order)
+    q = (a + b) / 2 + (b - a) / 2 * gl_x[None, :]
+    basis = np.polynomial.legendre.legvander((q - centre) / scale, order - 1)  # (j, q, deg)
+    moments = (b - a) / 2 * np.einsum("q,jqd->jd", gl_w, basis)
+    weights = np.linalg.solve(np.swapaxes(vander, 1, 2), moments[..., None])[..., 0]
+    return weights, index
+
+
+def grid_apply(values, weights, order: int):
+    r"""$\sum_m W_{jm} f(x_{i_{jm}})$ for the stencils of `grid_weights`: `(..., G-1)` from `(..., G)`.
+
+    Interior rows are sums of `order` shifted slices (fused elementwise work); the few rows near
+    the ends, whose stencils are pinned to the first/last window, are small matrix products.
+    """
+    g = values.shape[-1]
+    half = order // 2
+    start = np.clip(np.arange(g - 1) - (half - 1), 0, g - order)
+    head = int(np.sum(start == 0))
+    tail = int(np.sum(start == g - order)) if g > order else 0
+    mid = g - 1 - head - tail
+    parts = [values[..., :order] @ weights[:head].T]
+    if mid > 0:
+        s0 = int(start[head])
+        w_mid = weights[head : head + mid]
+        acc = w_mid[:, 0] * values[..., s0 : s0 + mid]
+        for m in range(1, order):
+            acc = acc + w_mid[:, m] * values[..., s0 + m : s0 + m + mid]
+        parts.append(acc)
+    if tail > 0:
+        parts.append(values[..., g - order :] @ weights[g - 1 - tail :].T)
+    return jnp.concatenate(parts, axis=-1)

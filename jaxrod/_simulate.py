@@ -58,6 +58,12 @@ class Validity(eqx.Module):
     kappa_limit: Float[Array, ""]
     quad_nodes: int = eqx.field(static=True)
     quad_panels: int = eqx.field(static=True)
+    quadrature: str = eqx.field(static=True, default="gauss")
+
+    def _rule(self) -> str:
+        if self.quadrature == "grid":
+            return "8th-order rule on the output grid"
+        return f"{self.quad_panels} panel(s) x {self.quad_nodes} Gauss nodes"
 
     @property
     def quad_ok(self):
@@ -87,8 +93,7 @@ class Validity(eqx.Module):
         if not bool(self.quad_ok):
             out.append(
                 f"quadrature unresolved: error estimate {float(self.quad_error):.3g} > tolerance "
-                f"{float(self.quad_tol):.3g} (theta turns too fast for {self.quad_panels} panel(s) "
-                f"of {self.quad_nodes} nodes)"
+                f"{float(self.quad_tol):.3g} (theta turns too fast for {self._rule()})"
             )
         if not bool(self.bvp_ok):
             out.append(
@@ -125,6 +130,7 @@ class Validity(eqx.Module):
         d["ode_steps"] = int(self.ode_steps)
         d["quad_nodes"] = self.quad_nodes
         d["quad_panels"] = self.quad_panels
+        d["quadrature"] = self.quadrature
         d["problems"] = self.problems()
         return d
 
@@ -136,7 +142,7 @@ class Validity(eqx.Module):
             f"  max |theta| = {float(self.max_abs_theta):.4g} rad, max |kappa| = "
             f"{float(self.max_abs_kappa):.4g} (limit {float(self.kappa_limit):.3g})",
             f"  quadrature error estimate = {float(self.quad_error):.3g} (tol "
-            f"{float(self.quad_tol):.3g}; {self.quad_panels} panel(s) x {self.quad_nodes} nodes)",
+            f"{float(self.quad_tol):.3g}; {self._rule()})",
             f"  ODE: {'ok' if bool(self.ode_ok) else 'FAILED'} ({int(self.ode_steps)} steps); "
             f"finite: {bool(self.finite)}; BVP cond = {float(self.bvp_cond):.3g}",
         ]
@@ -253,19 +259,43 @@ def _mode_arrays(scene, dtype):
     return index, m_modes, omega, m_modes * drive.P
 
 
-def _continuous(scene, s, t, opts):
+def _output_coefficients(scene, s, phi_out, index, y0, omega_modes, m_modes, amplitude):
+    """θ and ∂sθ mode coefficients at the output points (continuous scheme): `(N, k, 2)` each."""
+    rod, drive = scene.rod, scene.drive
+    rho_o, drho_o = jax.vmap(lambda x: jax.jvp(rod.density, (x,), (jnp.ones_like(x),)))(s)
+    b2o = _rows(phi_out, index, y0, 2)
+    b3o = _rows(phi_out, index, y0, 3)
+    rho_o, drho_o = rho_o[:, None, None], drho_o[:, None, None]
+    if amplitude == "equation":
+        w2 = (omega_modes**2)[None, :, None]
+        theta_o = -b2o / (w2 * rho_o)
+        kappa_o = -b3o / (w2 * rho_o) + b2o * drho_o / (w2 * rho_o**2)
+    else:
+        pm = (drive.P**2 / m_modes**2)[None, :, None]
+        theta_o = -pm * rho_o * b2o
+        kappa_o = -pm * (drho_o * b2o + rho_o * b3o)
+    return theta_o, kappa_o
+
+
+def _continuous(scene, s, t, opts, grid):
     rod, drive = scene.rod, scene.drive
     dtype = s.dtype
     k, p = opts["nodes"], opts["panels"]
     index, m_modes, omega, omega_modes = _mode_arrays(scene, dtype)
     L = rod.length.astype(dtype)
-    edges = jnp.concatenate([jnp.zeros((1,), dtype), s, L[None]])  # (N+2,)
-    width = ((edges[1:] - edges[:-1]) / p)[:, None] * jnp.ones((1, p), dtype)  # (N+1, p)
-    left = edges[:-1, None] + width * jnp.arange(p, dtype=dtype)[None, :]
-    right = left + width
-    gx, gw = _quadrature.panel_nodes(left, width, k)  # (N+1, p, k)
     n_out = s.shape[0]
-    save = jnp.concatenate([s, left.ravel(), right.ravel(), gx.ravel(), L[None]])
+    use_grid = opts["quadrature"] == "grid"
+    if use_grid:
+        # θ→r on the output grid itself (plus 0 and L), by local interpolatory weights.
+        extra = [grid["points"]]
+    else:
+        edges = jnp.concatenate([jnp.zeros((1,), dtype), s, L[None]])  # (N+2,)
+        width = ((edges[1:] - edges[:-1]) / p)[:, None] * jnp.ones((1, p), dtype)  # (N+1, p)
+        left = edges[:-1, None] + width * jnp.arange(p, dtype=dtype)[None, :]
+        right = left + width
+        gx, gw = _quadrature.panel_nodes(left, width, k)  # (N+1, p, k)
+        extra = [left.ravel(), right.ravel(), gx.ravel()]
+    save = jnp.concatenate([s, *extra, L[None]])
     phi, ode_ok, steps = _ode.continuous_fundamental(
         rod,
         omega,
@@ -276,15 +306,7 @@ def _continuous(scene, s, t, opts):
         max_steps=opts["max_steps"],
         adjoint=opts["adjoint"],
     )
-    n_panel = left.size
-    split = np.cumsum([n_out, n_panel, n_panel, gx.size])
-    phi_out, phi_l, phi_r, phi_g, phi_end = (
-        phi[: split[0]],
-        phi[split[0] : split[1]],
-        phi[split[1] : split[2]],
-        phi[split[2] : split[3]],
-        phi[split[3]],
-    )
+    phi_out, phi_end = phi[:n_out], phi[-1]
     y0, cond = _initial_states(scene, phi_end, index)  # (n_modes, 2, 4)
 
     def coef_at(points, phi_p):
@@ -292,49 +314,65 @@ def _continuous(scene, s, t, opts):
         f = _amplitude_factor(opts["amplitude"], omega_modes, m_modes, drive.P, rho[:, None])
         return f[..., None] * _rows(phi_p, index, y0, 2)  # (M, n_modes, 2)
 
-    theta_g = coef_at(gx.ravel(), phi_g).reshape(gx.shape + y0.shape[:2])
-    theta_l = coef_at(left.ravel(), phi_l).reshape(left.shape + y0.shape[:2])
-    theta_r = coef_at(right.ravel(), phi_r).reshape(right.shape + y0.shape[:2])
-    rho_o, drho_o = jax.vmap(lambda x: jax.jvp(rod.density, (x,), (jnp.ones_like(x),)))(s)
-    b2o = _rows(phi_out, index, y0, 2)
-    b3o = _rows(phi_out, index, y0, 3)
-    rho_o, drho_o = rho_o[:, None, None], drho_o[:, None, None]
-    if opts["amplitude"] == "equation":
-        w2 = (omega_modes**2)[None, :, None]
-        theta_o = -b2o / (w2 * rho_o)
-        kappa_o = -b3o / (w2 * rho_o) + b2o * drho_o / (w2 * rho_o**2)
-    else:
-        pm = (drive.P**2 / m_modes**2)[None, :, None]
-        theta_o = -pm * rho_o * b2o
-        kappa_o = -pm * (drho_o * b2o + rho_o * b3o)
-
+    theta_o, kappa_o = _output_coefficients(
+        scene, s, phi_out, index, y0, omega_modes, m_modes, opts["amplitude"]
+    )
     trig = _trig(t, omega_modes)
     th0 = scene.base_angle.astype(dtype)
-    th_g = th0 + _theta(trig, theta_g)  # (T, N+1, p, k)
-    seg = jnp.sum(_quadrature.integrate_direction(th_g, gw[None]), axis=2)  # (T, N+1, 2)
-    r_all = scene.base.astype(dtype) + jnp.cumsum(seg, axis=1)  # at s_0..s_{N-1}, then L
-    frames = _check_frames(t.shape[0], jnp.max(jnp.abs(th_g), axis=(1, 2, 3)))
-    tr = trig[frames]
-    err = _quadrature.embedded_error(
-        th0 + _theta(tr, theta_l), th_g[frames], th0 + _theta(tr, theta_r), width[None], k
-    )
-    quad_err = jnp.max(jnp.sum(err, axis=(1, 2)))
+    base = scene.base.astype(dtype)
+    if use_grid:
+        pts = grid["points"]
+        coef_g = coef_at(pts, phi[n_out : n_out + pts.shape[0]])  # (G, k, 2)
+        th_g = th0 + _theta(trig, coef_g)  # (T, G)
+        cos_g, sin_g = jnp.cos(th_g), jnp.sin(th_g)
 
-    env_t = jnp.maximum(
-        jnp.max(jnp.sum(_safe_norm(theta_o, -1), -1)), jnp.max(jnp.sum(_safe_norm(theta_g, -1), -1))
-    )
+        def segments(c, sn, w, order):
+            return jnp.stack(
+                [_quadrature.grid_apply(c, w, order), _quadrature.grid_apply(sn, w, order)], -1
+            )
+
+        seg = segments(cos_g, sin_g, grid["w_hi"], 8)  # (T, G-1, 2)
+        cum = jnp.concatenate([jnp.zeros_like(seg[:, :1]), jnp.cumsum(seg, axis=1)], axis=1)
+        r_grid = base + cum  # (T, G, 2)
+        r_out, tip = r_grid[:, grid["out_index"]], r_grid[:, -1]
+        frames = _check_frames(t.shape[0], jnp.max(jnp.abs(th_g), axis=1))
+        seg_lo = segments(cos_g[frames], sin_g[frames], grid["w_lo"], 6)
+        quad_err = jnp.max(jnp.sum(_safe_norm(seg[frames] - seg_lo, axis=-1), axis=1))
+        env_nodes = jnp.sum(_safe_norm(coef_g, -1), -1)
+    else:
+        n_panel = left.size
+        split = np.cumsum([n_out, n_panel, n_panel, gx.size])
+        phi_l = phi[split[0] : split[1]]
+        phi_r = phi[split[1] : split[2]]
+        phi_g = phi[split[2] : split[3]]
+        theta_g = coef_at(gx.ravel(), phi_g).reshape(gx.shape + y0.shape[:2])
+        theta_l = coef_at(left.ravel(), phi_l).reshape(left.shape + y0.shape[:2])
+        theta_r = coef_at(right.ravel(), phi_r).reshape(right.shape + y0.shape[:2])
+        th_g = th0 + _theta(trig, theta_g)  # (T, N+1, p, k)
+        seg = jnp.sum(_quadrature.integrate_direction(th_g, gw[None]), axis=2)  # (T, N+1, 2)
+        r_all = base + jnp.cumsum(seg, axis=1)  # at s_0..s_{N-1}, then L
+        r_out, tip = r_all[:, :n_out], r_all[:, -1]
+        frames = _check_frames(t.shape[0], jnp.max(jnp.abs(th_g), axis=(1, 2, 3)))
+        tr = trig[frames]
+        err = _quadrature.embedded_error(
+            th0 + _theta(tr, theta_l), th_g[frames], th0 + _theta(tr, theta_r), width[None], k
+        )
+        quad_err = jnp.max(jnp.sum(err, axis=(1, 2)))
+        env_nodes = jnp.sum(_safe_norm(theta_g, -1), -1)
+
+    env_t = jnp.maximum(jnp.max(jnp.sum(_safe_norm(theta_o, -1), -1)), jnp.max(env_nodes))
     env_k = jnp.max(jnp.sum(_safe_norm(kappa_o, -1), -1))
     want = opts["outputs"]
     out = {
-        "r": r_all[:, :n_out] if "r" in want else None,
+        "r": r_out if "r" in want else None,
         "theta": th0 + _theta(trig, theta_o) if "theta" in want else None,
         "kappa": _theta(trig, kappa_o) if "kappa" in want else None,
-        "tip": r_all[:, -1] if "tip" in want else None,
+        "tip": tip if "tip" in want else None,
     }
     return out, quad_err, env_t, env_k, cond, ode_ok, steps
 
 
-def _prefix(scene, s, t, opts):
+def _prefix(scene, s, t, opts, grid):
     rod, drive = scene.rod, scene.drive
     dtype = s.dtype
     k, p = opts["nodes"], opts["panels"]
@@ -404,10 +442,10 @@ def _prefix(scene, s, t, opts):
 
 
 @eqx.filter_jit
-def _simulate_core(scene, s, t, opts):
+def _simulate_core(scene, s, t, grid, opts):
     opts = dict(opts)
     run = _continuous if opts["scheme"] == "continuous" else _prefix
-    out, quad_err, env_t, env_k, cond, ode_ok, steps = run(scene, s, t, opts)
+    out, quad_err, env_t, env_k, cond, ode_ok, steps = run(scene, s, t, opts, grid)
     out = {k: (v if k in opts["outputs"] else None) for k, v in out.items()}
     finite = jnp.array(True)
     for v in out.values():
@@ -434,6 +472,7 @@ def _simulate_core(scene, s, t, opts):
         kappa_limit=jnp.asarray(opts["kappa_limit"], dtype),
         quad_nodes=opts["nodes"],
         quad_panels=opts["panels"],
+        quadrature=opts["quadrature"] if opts["scheme"] == "continuous" else "gauss",
     )
     return Result(
         t=t,
@@ -509,6 +548,25 @@ def _as_points(x, name, minimum):
     return arr
 
 
+def _grid_arrays(s_np, L):
+    """Grid-quadrature data for output points `s_np` (numpy, computed once per grid)."""
+    pts = s_np
+    if pts[0] > 0:
+        pts = np.concatenate([[0.0], pts])
+    if pts[-1] < L:
+        pts = np.concatenate([pts, [L]])
+    out_index = np.searchsorted(pts, s_np)
+    w_hi, _ = _quadrature.grid_weights(pts, 8)
+    w_lo, _ = _quadrature.grid_weights(pts, 6)
+    dtype = jnp.result_type(float)
+    return dict(
+        points=jnp.asarray(pts, dtype),
+        out_index=jnp.asarray(out_index),
+        w_hi=jnp.asarray(w_hi, dtype),
+        w_lo=jnp.asarray(w_lo, dtype),
+    )
+
+
 def default_tolerances(dtype) -> tuple[float, float]:
     """The ODE solver's default (rtol, atol) for a float dtype."""
     return (1e-6, 1e-8) if jnp.finfo(dtype).bits < 64 else (1e-13, 1e-14)
@@ -532,6 +590,7 @@ def simulate(
     quad_nodes: int | None = None,
     quad_panels: int | None = None,
     quad_tol: float | None = None,
+    quadrature: str = "gauss",
     kappa_limit: float = 20.0,
 ) -> Result:
     r"""Simulate an oscillating rod: $\theta(s,t)$, $\kappa$, $r(s,t)$ and the tip path.
@@ -567,6 +626,11 @@ def simulate(
             `quad_panels=None`, panels are chosen automatically and doubled (up to 4 times) until
             the quadrature error estimate meets `quad_tol` (concrete inputs only).
         quad_tol: tolerance for the quadrature error estimate (default $10^{-8}L$ in float64).
+        quadrature: continuous scheme only. `"grid"`: integrate on the output points themselves
+            (plus 0 and $L$) with 8th-order local interpolatory weights, error-checked against 6th
+            order: no evaluation beyond the outputs. `"gauss"` (default): Gauss–Legendre panels
+            between output points. `"auto"`: `"grid"` when there are at least 64 points and its
+            estimate meets `quad_tol`, else `"gauss"`. The prefix scheme always uses Gauss panels.
         kappa_limit: curvature beyond which the model's small-curvature assumption is reported as
             violated (default 20, the seed's Section 6.3.1).
 
@@ -665,19 +729,33 @@ def simulate(
         else _ode._MAX_SQUARINGS
     )
 
-    def run(panels):
-        opts["panels"] = panels
-        return _simulate_core(scene, s_j, t_j, tuple(sorted(opts.items())))
+    if quadrature not in ("auto", "grid", "gauss"):
+        raise ValueError(f"`quadrature` must be 'auto', 'grid' or 'gauss', got {quadrature!r}.")
+    grid = None
+    use_grid = scheme == "continuous" and (
+        quadrature == "grid" or (quadrature == "auto" and len(s_np) >= 64)
+    )
+    if use_grid:
+        if not concrete:
+            raise ValueError("`quadrature='grid'` needs a concrete rod length.")
+        grid = _grid_arrays(s_np, L)
 
-    res = run(quad_panels)
-    if concrete and auto:
+    def run(panels, use_grid):
+        opts["panels"] = panels
+        opts["quadrature"] = "grid" if use_grid else "gauss"
+        return _simulate_core(scene, s_j, t_j, grid if use_grid else None, tuple(sorted(opts.items())))
+
+    res = run(quad_panels, use_grid)
+    if use_grid and quadrature == "auto" and concrete and not bool(res.validity.quad_ok):
+        res = run(quad_panels, False)
+    if concrete and auto and not (use_grid and bool(res.validity.quad_ok)):
         for _ in range(4):
             v = res.validity
             # Refining helps a smooth θ that turns a few times; it cannot resolve a θ of
             # thousands of radians (overflowing growth): report that instead of grinding.
             if bool(v.quad_ok) or not bool(v.finite & v.ode_ok) or float(v.max_abs_theta) > 1e3:
                 break
-            res = run(2 * opts["panels"])
+            res = run(2 * opts["panels"], False)
     if throw:
         if concrete:
             if not bool(res.validity.ok):

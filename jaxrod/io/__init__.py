@@ -1,0 +1,20 @@
+"""Files in and out of jaxrod: the expression language, scene TOML files, presets, `.npz` runs.
+
+Nothing here is part of the numerical core; it builds `jaxrod.Scene` objects and writes arrays.
+"""
+
+from ._expr import Expression as Expression
+from ._expr import ExpressionError as ExpressionError
+from ._expr import parse_expression as parse_expression
+from ._npz import read_npz as read_npz
+from ._npz import write_npz as write_npz
+from ._scenes import PRESET_DIR as PRESET_DIR
+from ._scenes import SceneError as SceneError
+from ._scenes import SceneSpec as SceneSpec
+from ._scenes import dump_toml as dump_toml
+from ._scenes import list_presets as list_presets
+from ._scenes import load_scene as load_scene
+from ._scenes import preset_path as preset_path
+from ._scenes import read_scene as read_scene
+from ._scenes import scene_from_dict as scene_from_dict
+from ._scenes import scene_from_toml as scene_from_toml

@@ -1,0 +1,223 @@
+r"""Run a scene spec end to end: simulate it and its comparison rod, compute the seed's metrics.
+
+Shared by the CLI (`jaxrod simulate`) and the figures notebook, so both report the same numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .. import _metrics as metrics_mod
+from ._scenes import SceneSpec
+
+__all__ = ["Run", "run_spec", "compute_metrics", "format_metrics", "frames_for_render"]
+
+
+@dataclasses.dataclass
+class Run:
+    """A simulated scene: the spec, the `jaxrod.Scene`, its `Result`, the comparison's, metrics."""
+
+    spec: SceneSpec
+    scene: object
+    result: object
+    compare_spec: SceneSpec | None
+    compare_scene: object | None
+    compare_result: object | None
+    metrics: dict
+
+    @property
+    def ok(self) -> bool:
+        """The numerics of the run (and of the comparison, if any) can be trusted."""
+        ok = bool(self.result.validity.ok)
+        if self.compare_result is not None:
+            ok = ok and bool(self.compare_result.validity.ok)
+        return ok
+
+
+def run_spec(
+    spec: SceneSpec,
+    *,
+    compare: str | None = None,
+    compare_value=None,
+    kappa_limit: float = 20.0,
+    distance_until: float | None = None,
+    intersections: bool = True,
+) -> Run:
+    """Simulate `spec` (with its `[solve]` settings) and its comparison rod, and compute metrics.
+
+    Args:
+        spec: the scene (apply CLI overrides first with `spec.replace_solve`).
+        compare: comparison rod (see `SceneSpec.comparison`); default the scene's `[compare]`.
+            `"none"` disables it.
+        compare_value: the comparison's constant (`"mean"`, `"base"`, `"tip"` or a number).
+        kappa_limit: the model's curvature limit for the validity report.
+        distance_until: also report the tip distance over [0, this time] (default: the scene's
+            `[metrics] distance_until`).
+        intersections: test frames for self-intersection (costly for very long runs).
+
+    Returns:
+        A `Run`. Invalid results are returned (check `Run.ok`), never raised.
+    """
+    import jaxrod
+
+    scene = spec.build()
+    outputs = ("r", "theta", "kappa", "tip")
+    result = jaxrod.simulate(scene, outputs=outputs, throw=False, kappa_limit=kappa_limit)
+    if compare == "none":
+        compare_spec = None
+    else:
+        compare_spec = spec.comparison(compare, compare_value)
+    compare_scene = compare_result = None
+    if compare_spec is not None:
+        compare_scene = compare_spec.build()
+        compare_result = jaxrod.simulate(
+            compare_scene,
+            s=result.s,
+            t=result.t,
+            outputs=outputs,
+            throw=False,
+            kappa_limit=kappa_limit,
+        )
+    if distance_until is None:
+        distance_until = spec.data.get("metrics", {}).get("distance_until")
+    m = compute_metrics(
+        spec, result, compare_result, distance_until=distance_until, intersections=intersections
+    )
+    return Run(spec, scene, result, compare_spec, compare_scene, compare_result, m)
+
+
+def compute_metrics(
+    spec: SceneSpec,
+    result,
+    compare_result=None,
+    *,
+    distance_until: float | None = None,
+    intersections: bool = True,
+) -> dict:
+    """The seed's metrics of one result as a JSON-ready dict (see `jaxrod._metrics`)."""
+    t = np.asarray(result.t)
+    s = np.asarray(result.s)
+    L = spec.length
+    out: dict = {
+        "scheme": result.scheme,
+        "amplitude": result.amplitude,
+        "valid": bool(result.validity.ok),
+        "model_ok": bool(result.validity.model_ok),
+        "t_end": float(t[-1]),
+        "frames": int(t.shape[0]),
+        "points": int(s.shape[0]),
+        "tip_distance": metrics_mod.tip_distance(t, result.tip),
+        "tip_distance_over_L": metrics_mod.tip_distance(t, result.tip) / L,
+    }
+    if distance_until is not None:
+        out["distance_until"] = float(distance_until)
+        out["tip_distance_until"] = metrics_mod.tip_distance(t, result.tip, distance_until)
+        included = t <= distance_until + 1e-9 * max(1.0, abs(distance_until))
+        out["frames_until"] = int(np.sum(included))
+    kmax = metrics_mod.max_curvature(result.kappa, s, t)
+    out["max_curvature"] = dataclasses.asdict(kmax)
+    motion = metrics_mod.classify_motion(result.theta, s, t)
+    out["motion"] = dataclasses.asdict(motion)
+    if intersections:
+        frames = metrics_mod.self_intersections(result.r, result.theta)
+        out["self_intersection_frames"] = len(frames)
+        out["self_intersection_first_t"] = float(t[frames[0]]) if frames else None
+    if compare_result is not None:
+        dev = metrics_mod.max_deviation(result.r, compare_result.r, s, t, L)
+        out["deviation"] = dataclasses.asdict(dev)
+        out["compare_valid"] = bool(compare_result.validity.ok)
+    return out
+
+
+def format_metrics(m: dict) -> str:
+    """Human-readable lines for a metrics dict from `compute_metrics`."""
+    lines = [
+        f"tip distance over [0, {m['t_end']:.4g}] ({m['frames']} frames): "
+        f"{m['tip_distance']:.6g} ({m['tip_distance_over_L']:.4g} L)"
+    ]
+    if "tip_distance_until" in m:
+        lines.append(
+            f"tip distance over [0, {m['distance_until']:.4g}] ({m['frames_until']} "
+            f"frames): {m['tip_distance_until']:.6g}"
+        )
+    k = m["max_curvature"]
+    lines.append(f"max |kappa|: {k['value']:.4g} at s = {k['s']:.4g}, t = {k['t']:.4g}")
+    mo = m["motion"]
+    lines.append(
+        f"motion: {mo['kind']} (max turning along the rod {mo['max_turning'] / math.pi:.3g}"
+        f" pi at t = {mo['t']:.4g}; {100 * mo['distal_share']:.0f}% of the bending in the "
+        f"distal half; criterion: {mo['criterion']})"
+    )
+    if "self_intersection_frames" in m:
+        n = m["self_intersection_frames"]
+        if n:
+            lines.append(
+                f"self-intersection: the centre-line crosses itself in {n} frame(s), first "
+                f"at t = {m['self_intersection_first_t']:.4g} -- the planar model is not "
+                "valid there (seed Section 5.1.2)"
+            )
+        else:
+            lines.append("self-intersection: none")
+    if "deviation" in m:
+        d = m["deviation"]
+        tag = "" if m.get("compare_valid", True) else " (COMPARISON ROD INVALID)"
+        lines.append(
+            f"max deviation from the comparison rod: {d['fraction']:.4f} L "
+            f"({d['distance']:.4g}) at s = {d['s']:.4g}, t = {d['t']:.4g}{tag}"
+        )
+    return "\n".join(lines)
+
+
+def frames_for_render(run: Run, *, marks=True):
+    """The `jaxrod.render.Frames` of a run (radius, density colour when it varies, comparison)."""
+    import jax
+    import jax.numpy as jnp
+
+    from ..render import Frames
+
+    res = run.result
+    s = jnp.asarray(res.s)
+    radius = np.asarray(jax.vmap(run.scene.rod.radius)(s))
+    density = np.asarray(jax.vmap(run.scene.rod.density)(s))
+    varies = np.ptp(density) > 1e-6 * max(abs(float(np.mean(density))), 1e-300)
+    compare_r = compare_radius = None
+    mark_s = []
+    if run.compare_result is not None:
+        compare_r = np.asarray(run.compare_result.r)
+        compare_radius = np.asarray(jax.vmap(run.compare_scene.rod.radius)(s))
+        if marks and varies:
+            # where the two densities are equal (Figure 5.4's red dot)
+            rho_c = np.asarray(jax.vmap(run.compare_scene.rod.density)(s))
+            diff = density - rho_c
+            idx = np.nonzero(np.sign(diff[1:]) * np.sign(diff[:-1]) < 0)[0]
+            for i in idx:
+                s0, s1 = float(s[i]), float(s[i + 1])
+                mark_s.append(s0 + (s1 - s0) * diff[i] / (diff[i] - diff[i + 1]))
+    status = "" if run.ok else "  [INVALID RESULT]"
+    title = f"{run.spec.name or run.spec.source}  ({res.scheme}, amplitude={res.amplitude}){status}"
+    return Frames(
+        res.t,
+        res.s,
+        res.r,
+        radius=radius,
+        density=density if varies else None,
+        compare_r=compare_r,
+        compare_radius=compare_radius,
+        marks=mark_s,
+        title=title,
+        length=run.spec.length,
+    )
+
+
+def first_period_indices(run: Run, count: int = 8):
+    """`count` frame indices spread over the first period $2\\pi/(mP)$ of the slowest mode."""
+    t = np.asarray(run.result.t)
+    P = run.spec.data["drive"]["P"]
+    m = min(mode["m"] for mode in run.spec.data["drive"]["modes"])
+    period = 2 * math.pi / (m * P)
+    end = min(period, float(t[-1]))
+    targets = np.linspace(float(t[0]), end, count + 1)[:-1] if end > t[0] else t[:1]
+    return sorted({int(np.argmin(np.abs(t - x))) for x in targets})

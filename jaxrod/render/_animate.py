@@ -1,0 +1,361 @@
+r"""Animations (GIF, MP4) and static pictures of simulated rods.
+
+Every function takes plain arrays (those of a `jaxrod.Result`), so it can draw anything with the
+same shapes: `t` (T,), `s` (N,), `r` (T, N, 2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .._metrics import cumulative_path_length
+from ._draw import (
+    GHOST_COLOUR,
+    RodStyle,
+    display_half_width,
+    draw_rod,
+    figure_rgb,
+    new_figure,
+    view_limits,
+)
+
+__all__ = ["Frames", "render_animation", "render_snapshots", "FORMATS"]
+
+FORMATS = ("gif", "mp4")
+
+
+@dataclasses.dataclass
+class Frames:
+    r"""What to draw, as arrays.
+
+    Attributes:
+        t: (T,) times.
+        s: (N,) arc-length points.
+        r: (T, N, 2) centre-lines.
+        radius: (N,) $R(s)$ at `s` (drawn as the tube's width, rescaled); None: a uniform tube.
+        density: (N,) $\rho(s)$ at `s`: colours the tube (Figure 5.5); None: plain colour.
+        compare_r: (T, N, 2) a comparison rod drawn ghosted behind (Figures 5.3-5.5).
+        compare_radius: (N,) its radius.
+        marks: arc lengths at which to put a red dot on the rod (Figure 5.4's equal-density point).
+        title: text at the top.
+        length: L (default `s[-1]`).
+    """
+
+    t: np.ndarray
+    s: np.ndarray
+    r: np.ndarray
+    radius: np.ndarray | None = None
+    density: np.ndarray | None = None
+    compare_r: np.ndarray | None = None
+    compare_radius: np.ndarray | None = None
+    marks: Sequence[float] = ()
+    title: str | None = None
+    length: float | None = None
+
+    def __post_init__(self):
+        self.t = np.asarray(self.t, dtype=float)
+        self.s = np.asarray(self.s, dtype=float)
+        self.r = np.asarray(self.r, dtype=float)
+        T, N = self.t.shape[0], self.s.shape[0]
+        if self.r.shape != (T, N, 2):
+            raise ValueError(f"`r` must have shape (T, N, 2) = ({T}, {N}, 2), got {self.r.shape}.")
+        for name in ("radius", "density", "compare_radius"):
+            value = getattr(self, name)
+            if value is not None:
+                value = np.broadcast_to(np.asarray(value, dtype=float), (N,))
+                setattr(self, name, value)
+        if self.compare_r is not None:
+            self.compare_r = np.asarray(self.compare_r, dtype=float)
+            if self.compare_r.shape != self.r.shape:
+                raise ValueError(
+                    f"`compare_r` must have the shape of `r` {self.r.shape}, got "
+                    f"{self.compare_r.shape}."
+                )
+        if self.length is None:
+            self.length = float(self.s[-1] - self.s[0]) or 1.0
+
+    @property
+    def tip(self):
+        return self.r[:, -1, :]
+
+
+class _Painter:
+    """Draws frames of one `Frames` on one reused figure."""
+
+    def __init__(
+        self,
+        frames: Frames,
+        *,
+        size=(6.0, 6.0),
+        dpi=80,
+        width_fraction=0.045,
+        tip_trace=True,
+        time_label=True,
+    ):
+        self.f = frames
+        self.fig, self.ax = new_figure(size, dpi)
+        f = frames
+        xlim, ylim = view_limits([f.r, f.compare_r])
+        self.ax.set_xlim(*xlim)
+        self.ax.set_ylim(*ylim)
+        L = f.length
+        top = max(
+            np.nanmax(np.abs(f.radius)) if f.radius is not None else 0.0,
+            np.nanmax(np.abs(f.compare_radius)) if f.compare_radius is not None else 0.0,
+        )
+        # both rods share one display scale, so their widths compare
+        scale_ref = np.array([top]) if top > 0 else np.array([1.0])
+        self.half = self._width(f.radius, scale_ref, L, width_fraction)
+        self.compare_half = self._width(f.compare_radius, scale_ref, L, width_fraction)
+        self.norm = None
+        if f.density is not None:
+            from matplotlib.colors import Normalize
+
+            lo, hi = float(np.min(f.density)), float(np.max(f.density))
+            self.norm = Normalize(lo, hi if hi > lo else lo + 1e-12)
+            import matplotlib.cm as cm
+
+            mappable = cm.ScalarMappable(norm=self.norm, cmap="Reds")
+            self.fig.colorbar(mappable, ax=self.ax, fraction=0.04, pad=0.02, label=r"$\rho(s)$")
+        self.tip_trace = tip_trace
+        self.time_label = time_label
+        self.distance = cumulative_path_length(f.tip) if tip_trace else None
+        if f.title:
+            self.ax.set_title(f.title, fontsize=9, color="#606060")
+        self._artists = []
+
+    @staticmethod
+    def _width(radius, scale_ref, L, fraction):
+        if radius is None:
+            return None
+        return display_half_width(np.concatenate([radius, scale_ref]), L, fraction)[:-1]
+
+    def _half(self, half):
+        return half if half is not None else 0.012 * self.f.length
+
+    def draw(self, k: int, trace_from: int = 0):
+        for a in self._artists:
+            a.remove()
+        self._artists = []
+        f, ax = self.f, self.ax
+        if f.compare_r is not None:
+            self._artists += draw_rod(
+                ax,
+                f.compare_r[k],
+                self._half(self.compare_half),
+                style=RodStyle(
+                    colour=GHOST_COLOUR,
+                    alpha=0.25,
+                    line_colour=GHOST_COLOUR,
+                    line_width=0.8,
+                    zorder=1.0,
+                ),
+            )
+        self._artists += draw_rod(
+            ax, f.r[k], self._half(self.half), density=f.density, norm=self.norm
+        )
+        for s_mark in f.marks:
+            x = np.interp(s_mark, f.s, f.r[k, :, 0])
+            y = np.interp(s_mark, f.s, f.r[k, :, 1])
+            self._artists += ax.plot([x], [y], "o", color="#d62728", ms=5, zorder=5)
+        if self.tip_trace:
+            tip = f.tip[trace_from : k + 1]
+            self._artists += ax.plot(
+                tip[:, 0], tip[:, 1], color="#d97706", lw=0.9, alpha=0.9, zorder=3
+            )
+            dist = self.distance[k] - self.distance[trace_from]
+            self._artists.append(
+                ax.text(
+                    0.98,
+                    0.03,
+                    f"tip travelled {dist:.3f}",
+                    transform=ax.transAxes,
+                    ha="right",
+                    va="bottom",
+                    fontsize=9,
+                    color="#b45309",
+                )
+            )
+        if self.time_label:
+            self._artists.append(
+                ax.text(
+                    0.03,
+                    0.95,
+                    f"t = {f.t[k]:.2f}",
+                    transform=ax.transAxes,
+                    ha="left",
+                    va="top",
+                    fontsize=14,
+                    color="#9a9a9a",
+                    family="serif",
+                )
+            )
+        return figure_rgb(self.fig)
+
+
+def render_animation(
+    path,
+    frames: Frames,
+    *,
+    fps: float = 13.0,
+    stride: int = 1,
+    progress=True,
+    size=(6.0, 6.0),
+    dpi: int = 80,
+    width_fraction: float = 0.045,
+    tip_trace: bool = True,
+    fmt: str | None = None,
+) -> Path:
+    """Write an animation of `frames` to `path` (GIF or MP4, from the suffix or `fmt`).
+
+    One image per frame (every `stride`-th), at `fps` frames per second (the appendix uses 13),
+    with a progress bar on stderr unless `progress=False`.
+
+    Args:
+        path: output file.
+        frames: the arrays to draw (`Frames`).
+        fps: frames per second.
+        stride: draw every `stride`-th frame.
+        progress: show a tqdm progress bar.
+        size, dpi: figure size in inches and resolution.
+        width_fraction: the widest point of the tube as a fraction of L (display scale of R).
+        tip_trace: draw the tip's path so far and the distance it has travelled.
+        fmt: `"gif"` or `"mp4"` (default: from the suffix).
+
+    Returns:
+        The path written.
+    """
+    path = Path(path)
+    fmt = (fmt or path.suffix.lstrip(".")).lower()
+    if fmt not in FORMATS:
+        raise ValueError(f"`fmt` must be one of {FORMATS} (from the file suffix), got {fmt!r}.")
+    if not (isinstance(stride, int) and stride >= 1):
+        raise ValueError(f"`stride` must be an integer >= 1, got {stride!r}.")
+    if not fps > 0:
+        raise ValueError(f"`fps` must be positive, got {fps!r}.")
+    painter = _Painter(
+        frames, size=size, dpi=dpi, width_fraction=width_fraction, tip_trace=tip_trace
+    )
+    indices = range(0, frames.t.shape[0], stride)
+    with warnings.catch_warnings():
+        # imageio-ffmpeg starts ffmpeg with subprocess (fork + exec); JAX's warning about os.fork
+        # in a multithreaded process concerns children that keep running Python, not this one
+        warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
+        return _write(path, fmt, painter, indices, fps, progress)
+
+
+def _write(path, fmt, painter, indices, fps, progress):
+    import imageio.v2 as imageio
+    from tqdm.auto import tqdm
+
+    if fmt == "gif":
+        writer = imageio.get_writer(path, mode="I", duration=1000.0 / fps, loop=0)
+    else:
+        writer = imageio.get_writer(
+            path,
+            fps=fps,
+            codec="libx264",
+            macro_block_size=1,
+            ffmpeg_log_level="error",
+            pixelformat="yuv420p",
+        )
+    try:
+        for k in tqdm(
+            indices, desc=f"rendering {path.name}", unit="frame", disable=not progress, leave=False
+        ):
+            image = painter.draw(k)
+            if fmt == "mp4":  # yuv420p needs even sizes
+                image = image[: image.shape[0] // 2 * 2, : image.shape[1] // 2 * 2]
+            writer.append_data(image)
+    finally:
+        writer.close()
+    return path
+
+
+def render_snapshots(
+    path,
+    frames: Frames,
+    indices: Sequence[int] | None = None,
+    *,
+    count: int = 8,
+    size=(6.0, 6.0),
+    dpi: int = 120,
+    width_fraction: float = 0.045,
+    cmap: str = "viridis",
+    tip_trace: bool = True,
+) -> Path:
+    """A static picture: several frames overlaid, coloured by time, as a PNG (for READMEs).
+
+    Args:
+        path: output `.png`.
+        frames: the arrays to draw.
+        indices: which frames (default: `count` evenly spaced over all frames).
+        count: number of snapshots when `indices` is None.
+        size, dpi: figure size and resolution.
+        width_fraction: the widest point of the tube as a fraction of L.
+        cmap: colour map for time.
+        tip_trace: draw the whole tip path.
+
+    Returns:
+        The path written.
+    """
+    import matplotlib
+
+    f = frames
+    T = f.t.shape[0]
+    if indices is None:
+        indices = np.unique(np.linspace(0, T - 1, min(count, T)).round().astype(int))
+    indices = [int(i) for i in indices]
+    fig, ax = new_figure(size, dpi)
+    xlim, ylim = view_limits(
+        [
+            f.r[indices],
+            None if f.compare_r is None else f.compare_r[indices],
+            f.tip if tip_trace else None,
+        ]
+    )
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    L = f.length
+    half = (
+        display_half_width(f.radius, L, width_fraction)
+        if f.radius is not None
+        else np.full(f.s.shape, 0.012 * L)
+    )
+    colours = matplotlib.colormaps[cmap](np.linspace(0.0, 0.9, len(indices)))
+    if tip_trace:
+        ax.plot(f.tip[:, 0], f.tip[:, 1], color="#d97706", lw=0.8, alpha=0.8, zorder=0.5)
+    for j, k in enumerate(indices):
+        if f.compare_r is not None:
+            draw_rod(
+                ax,
+                f.compare_r[k],
+                half,
+                style=RodStyle(colour=GHOST_COLOUR, alpha=0.15, line_colour=None, zorder=1.0),
+            )
+        c = matplotlib.colors.to_hex(colours[j])
+        draw_rod(
+            ax,
+            f.r[k],
+            half,
+            style=RodStyle(
+                colour=c, alpha=0.35, line_colour=c, line_width=0.9, zorder=2.0 + j * 0.01
+            ),
+        )
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import ListedColormap, Normalize
+
+    mappable = ScalarMappable(
+        norm=Normalize(f.t[indices[0]], f.t[indices[-1]] or 1.0), cmap=ListedColormap(colours)
+    )
+    fig.colorbar(mappable, ax=ax, fraction=0.04, pad=0.02, label="t")
+    if f.title:
+        ax.set_title(f.title, fontsize=9, color="#606060")
+    path = Path(path)
+    fig.savefig(path, facecolor="white")
+    return path
