@@ -1,32 +1,26 @@
 """jaxrod: a fast, accurate, differentiable simulator of oscillating planar elastic rods whose
 structure varies along their length."""
 
-from ._profiles import (
-    AbstractProfile as AbstractProfile,
-    Constant as Constant,
-    Exponential as Exponential,
-    Function as Function,
-    Gaussian as Gaussian,
-    LogSpline as LogSpline,
-    Polynomial as Polynomial,
-    Sinusoidal as Sinusoidal,
-)
-from ._scene import (
-    BVP as BVP,
-    Drive as Drive,
-    Mode as Mode,
-    Rod as Rod,
-    Scene as Scene,
-    Settings as Settings,
-)
-from ._simulate import (
-    OUTPUTS as OUTPUTS,
-    Result as Result,
-    SimulationError as SimulationError,
-    Validity as Validity,
-    simulate as simulate,
-    theta_basis as theta_basis,
-)
+from ._profiles import AbstractProfile as AbstractProfile
+from ._profiles import Constant as Constant
+from ._profiles import Exponential as Exponential
+from ._profiles import Function as Function
+from ._profiles import Gaussian as Gaussian
+from ._profiles import LogSpline as LogSpline
+from ._profiles import Polynomial as Polynomial
+from ._profiles import Sinusoidal as Sinusoidal
+from ._scene import BVP as BVP
+from ._scene import Drive as Drive
+from ._scene import Mode as Mode
+from ._scene import Rod as Rod
+from ._scene import Scene as Scene
+from ._scene import Settings as Settings
+from ._simulate import OUTPUTS as OUTPUTS
+from ._simulate import Result as Result
+from ._simulate import SimulationError as SimulationError
+from ._simulate import Validity as Validity
+from ._simulate import simulate as simulate
+from ._simulate import theta_basis as theta_basis
 
 __version__ = "0.1.0"
 

@@ -36,11 +36,7 @@ def coefficients(rod, s, omega2):
 
 def _companion_apply(c0, c2, c3, phi):
     """`A @ phi` for companion matrices, batched over the leading (mode) axis of `phi`."""
-    last = (
-        c0[:, None] * phi[:, 0, :]
-        - c2[:, None] * phi[:, 2, :]
-        - c3[:, None] * phi[:, 3, :]
-    )
+    last = c0[:, None] * phi[:, 0, :] - c2[:, None] * phi[:, 2, :] - c3[:, None] * phi[:, 3, :]
     return jnp.stack([phi[:, 1, :], phi[:, 2, :], phi[:, 3, :], last], axis=1)
 
 
@@ -218,7 +214,9 @@ def bvp_initial_state(bvp, phi_end):
     eye = jnp.eye(4, dtype=phi_end.dtype)
     rows = []
     for order, at_end in zip(bvp.orders, bvp.at_end, strict=True):
-        rows.append(phi_end[..., order, :] if at_end else jnp.broadcast_to(eye[order], phi_end.shape[:-1]))
+        rows.append(
+            phi_end[..., order, :] if at_end else jnp.broadcast_to(eye[order], phi_end.shape[:-1])
+        )
     mat = jnp.stack(rows, axis=-2)
     values = jnp.broadcast_to(bvp.values.astype(phi_end.dtype), mat.shape[:-1])
     y0 = jnp.linalg.solve(mat, values[..., None])[..., 0]

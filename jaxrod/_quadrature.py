@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def gauss_legendre_unit(nodes: int) -> tuple[np.ndarray, np.ndarray]:
     """Gauss–Legendre nodes and weights on $[0, 1]$."""
     if nodes < 1:
@@ -30,7 +30,7 @@ def gauss_legendre_unit(nodes: int) -> tuple[np.ndarray, np.ndarray]:
     return (x + 1.0) / 2.0, w / 2.0
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def embedded_weights(nodes: int) -> np.ndarray:
     """Weights of the comparison rule on ``0, gauss nodes, 1`` (in that order) on $[0, 1]$.
 

@@ -136,7 +136,11 @@ class Validity(eqx.Module):
 
     def report(self) -> str:
         """A short multi-line summary."""
-        status = "valid" if bool(self.model_ok) else ("numerics ok, MODEL INVALID" if bool(self.ok) else "INVALID")
+        status = (
+            "valid"
+            if bool(self.model_ok)
+            else ("numerics ok, MODEL INVALID" if bool(self.ok) else "INVALID")
+        )
         lines = [
             f"validity: {status}",
             f"  max |theta| = {float(self.max_abs_theta):.4g} rad, max |kappa| = "
@@ -421,9 +425,7 @@ def _prefix(scene, s, t, opts, grid):
     th = th0 + _theta(trig, theta_g)  # (T, Np, p, k)
     width = (pts / p)[:, None] * jnp.ones((1, p), dtype)
     w = width[..., None] * jnp.asarray(uw, dtype)
-    r_pts = scene.base.astype(dtype) + jnp.sum(
-        _quadrature.integrate_direction(th, w[None]), axis=2
-    )
+    r_pts = scene.base.astype(dtype) + jnp.sum(_quadrature.integrate_direction(th, w[None]), axis=2)
     frames = _check_frames(t.shape[0], jnp.max(jnp.abs(th), axis=(1, 2, 3)))
     th_b = th0 + _theta(trig[frames], theta_b)  # (F, Np, p+1)
     err = _quadrature.embedded_error(th_b[..., :-1], th[frames], th_b[..., 1:], width[None], k)
@@ -544,7 +546,9 @@ def _as_points(x, name, minimum):
     if arr.shape[0] < minimum:
         raise ValueError(f"`{name}` needs at least {minimum} point(s), got {arr.shape[0]}.")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"`{name}` must be finite, got non-finite entries: {arr[~np.isfinite(arr)][:5]!r}.")
+        raise ValueError(
+            f"`{name}` must be finite, got non-finite entries: {arr[~np.isfinite(arr)][:5]!r}."
+        )
     return arr
 
 
@@ -618,8 +622,11 @@ def simulate(
             result is returned and `result.validity.ok` is false.
         solver, rtol, atol, max_steps, adjoint: passed to `diffrax.diffeqsolve` (continuous scheme,
             or `prefix_method="diffrax"`). Defaults: `diffrax.Dopri8()`, `PIDController(rtol,
-            atol)` with rtol, atol = 1e-13, 1e-14 in float64 (1e-6, 1e-8 in float32), `diffrax.RecursiveCheckpointAdjoint()` (use `diffrax.ForwardMode()` for
-            `jax.jacfwd`). A stiff scene may use `diffrax.Kvaerno5()`.
+            atol)` with rtol, atol = 1e-13, 1e-14 in float64 (1e-6, 1e-8 in float32), and
+            `diffrax.RecursiveCheckpointAdjoint()` (use `diffrax.ForwardMode()` for `jax.jacfwd`).
+            Any diffrax solver can be passed (e.g. an implicit one such as `diffrax.Kvaerno5()`);
+            the growing solutions of (4.4) make the problem non-stiff but ill-conditioned, and
+            an explicit high-order solver is the better default.
         prefix_method: `"expm"` (exact) or `"diffrax"`.
         quad_nodes, quad_panels: Gauss–Legendre nodes per panel and panels per interval
             (continuous: between consecutive output points; prefix: over each $[0, s_i]$). With
@@ -725,7 +732,8 @@ def simulate(
     s_j = jnp.asarray(s_np, dtype)
     t_j = jnp.asarray(t_np, dtype)
     opts["squarings"] = (
-        _squarings(scene, s_j) if scheme == "prefix" and prefix_method == "expm" and concrete
+        _squarings(scene, s_j)
+        if scheme == "prefix" and prefix_method == "expm" and concrete
         else _ode._MAX_SQUARINGS
     )
 
@@ -743,7 +751,9 @@ def simulate(
     def run(panels, use_grid):
         opts["panels"] = panels
         opts["quadrature"] = "grid" if use_grid else "gauss"
-        return _simulate_core(scene, s_j, t_j, grid if use_grid else None, tuple(sorted(opts.items())))
+        return _simulate_core(
+            scene, s_j, t_j, grid if use_grid else None, tuple(sorted(opts.items()))
+        )
 
     res = run(quad_panels, use_grid)
     if use_grid and quadrature == "auto" and concrete and not bool(res.validity.quad_ok):
