@@ -5,12 +5,12 @@ the continuous scheme, consecutive output points bound one or more panels; in th
 $[0, s_i]$ is split into equal panels). Each panel uses `nodes` Gauss–Legendre points: exact for
 polynomials of degree $2\,\text{nodes}-1$, error $O(h^{2\,\text{nodes}+1})$ per panel of width $h$.
 
-Error estimate, at no extra solve: the panel's end points are known too, and the interpolatory rule
-through both ends and all Gauss nodes but the middle one (exact to degree `nodes`) is a second,
-lower-order rule on the same values. $|Q_\text{Gauss} - Q_\text{low}|$ is of the size of the
-lower-order rule's error, so once the panel resolves $\theta$ it bounds the Gauss rule's error from
-above (conservatively, by a factor $\sim(h\kappa)^{-(\text{nodes}-1)}$); while it does not, both rules
-are wrong in different ways and the estimate is large.
+Error estimate: the Gauss–Kronrod extension (`nodes + 1` more points per panel, exact to degree
+$3\,\text{nodes}+1$) is evaluated on a few frames (those of largest $|\theta|$ and evenly spread
+ones); $|Q_\text{Gauss} - Q_\text{Kronrod}|$ is then the Gauss rule's own error to leading order.
+(A comparison rule on the Gauss nodes and the panel ends alone is either the Gauss rule itself, by
+uniqueness of interpolatory rules, or one of much lower order, which overstates the error by orders
+of magnitude.)
 """
 
 from __future__ import annotations
@@ -31,27 +31,32 @@ def gauss_legendre_unit(nodes: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @functools.cache
-def embedded_weights(nodes: int) -> np.ndarray:
-    """Weights of the comparison rule on ``0, gauss nodes, 1`` (in that order) on $[0, 1]$.
+def kronrod_unit(nodes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""The Gauss–Kronrod extension of the `nodes`-point Gauss rule, on $[0, 1]$.
 
-    It is the interpolatory rule through the panel ends and all Gauss nodes but the middle one
-    (weight 0 there): `nodes + 1` points, exact to degree `nodes`. (The interpolatory rule through
-    *all* `nodes + 2` points would be the Gauss rule itself, which is already exact to degree
-    `2 nodes - 1`, so it could not serve as a comparison.)
+    The `nodes + 1` Kronrod nodes are the roots of the Stieltjes polynomial $E_{n+1}$, orthogonal
+    to all polynomials of degree $\le n$ with weight $P_n$ (computed in the Legendre basis); the
+    $2n+1$-point rule on Gauss and Kronrod nodes is exact to degree $3n+1$.
+
+    Returns:
+        `(extra_nodes (n+1,), weights_on_gauss (n,), weights_on_extra (n+1,))`.
     """
-    x, _ = gauss_legendre_unit(nodes)
-    pts = np.concatenate([[0.0], x, [1.0]])
-    drop = 1 + nodes // 2
-    keep = np.array([i for i in range(pts.size) if i != drop])
-    sub = pts[keep]
-    n = sub.size
-    # Legendre basis on [-1, 1] keeps the moment system well conditioned.
-    vander = np.polynomial.legendre.legvander(2.0 * sub - 1.0, n - 1).T  # (degree, point)
-    moments = np.zeros(n)
-    moments[0] = 1.0  # ∫_0^1 P_0(2x-1) dx = 1, and 0 for higher degrees
-    weights = np.zeros(pts.size)
-    weights[keep] = np.linalg.solve(vander, moments)
-    return weights
+    n = nodes
+    xq, wq = np.polynomial.legendre.leggauss(3 * n + 4)
+    pn = np.polynomial.legendre.legval(xq, np.eye(n + 1)[n])
+    basis = np.polynomial.legendre.legvander(xq, n + 1)  # (q, j)
+    mat = np.einsum("q,q,qi,qj->ij", wq, pn, basis[:, : n + 1], basis)  # i <= n, j <= n+1
+    coef = np.zeros(n + 2)
+    coef[n + 1] = 1.0
+    coef[: n + 1] = np.linalg.lstsq(mat[:, : n + 1], -mat[:, n + 1], rcond=None)[0]
+    extra = np.sort(np.real(np.polynomial.legendre.legroots(coef)))
+    gauss, _ = np.polynomial.legendre.leggauss(n)
+    pts = np.concatenate([gauss, extra])
+    vander = np.polynomial.legendre.legvander(pts, pts.size - 1).T
+    moments = np.zeros(pts.size)
+    moments[0] = 2.0
+    w = np.linalg.solve(vander, moments)
+    return (extra + 1.0) / 2.0, w[:n] / 2.0, w[n:] / 2.0
 
 
 def panel_nodes(left, width, nodes: int):
@@ -70,22 +75,23 @@ def integrate_direction(theta, weights):
     )
 
 
-def embedded_error(theta_left, theta_gauss, theta_right, width, nodes: int):
-    r"""Per-panel $|Q_\text{Gauss} - Q_\text{interp}|$ (Euclidean), shape `theta_left.shape`.
+def kronrod_error(theta_gauss, theta_extra, width, nodes: int):
+    r"""Per-panel $|Q_\text{Gauss} - Q_\text{Kronrod}|$ (Euclidean norm of the 2-vector).
+
+    The Kronrod rule is much more accurate than the Gauss rule, so this is (asymptotically) the
+    Gauss rule's own error, neither hidden nor grossly overstated.
 
     Args:
-        theta_left, theta_right: `(...)` θ at the panel ends.
-        theta_gauss: `(..., nodes)` θ at the Gauss nodes.
-        width: panel widths, broadcastable to `theta_left`.
+        theta_gauss: `(..., nodes)` θ at the Gauss nodes of each panel.
+        theta_extra: `(..., nodes + 1)` θ at the Kronrod nodes.
+        width: panel widths, broadcastable to `theta_gauss.shape[:-1]`.
     """
     _, wg = gauss_legendre_unit(nodes)
-    we = embedded_weights(nodes)
+    _, wkg, wke = kronrod_unit(nodes)
     dtype = theta_gauss.dtype
-    wg = jnp.asarray(wg, dtype)
-    we = jnp.asarray(we, dtype)
-    th = jnp.concatenate([theta_left[..., None], theta_gauss, theta_right[..., None]], axis=-1)
-    wdiff = jnp.concatenate([-we[:1], wg - we[1:-1], -we[-1:]])
-    d = integrate_direction(th, wdiff)
+    d = integrate_direction(theta_gauss, jnp.asarray(wkg - wg, dtype)) + integrate_direction(
+        theta_extra, jnp.asarray(wke, dtype)
+    )
     return width * jnp.sqrt(jnp.sum(d**2, axis=-1))
 
 

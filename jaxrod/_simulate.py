@@ -296,9 +296,11 @@ def _continuous(scene, s, t, opts, grid):
         edges = jnp.concatenate([jnp.zeros((1,), dtype), s, L[None]])  # (N+2,)
         width = ((edges[1:] - edges[:-1]) / p)[:, None] * jnp.ones((1, p), dtype)  # (N+1, p)
         left = edges[:-1, None] + width * jnp.arange(p, dtype=dtype)[None, :]
-        right = left + width
         gx, gw = _quadrature.panel_nodes(left, width, k)  # (N+1, p, k)
-        extra = [left.ravel(), right.ravel(), gx.ravel()]
+        kx = left[..., None] + width[..., None] * jnp.asarray(
+            _quadrature.kronrod_unit(k)[0], dtype
+        )  # (N+1, p, k+1): Kronrod nodes, for the error estimate
+        extra = [gx.ravel(), kx.ravel()]
     save = jnp.concatenate([s, *extra, L[None]])
     phi, ode_ok, steps = _ode.continuous_fundamental(
         rod,
@@ -344,22 +346,18 @@ def _continuous(scene, s, t, opts, grid):
         quad_err = jnp.max(jnp.sum(_safe_norm(seg[frames] - seg_lo, axis=-1), axis=1))
         env_nodes = jnp.sum(_safe_norm(coef_g, -1), -1)
     else:
-        n_panel = left.size
-        split = np.cumsum([n_out, n_panel, n_panel, gx.size])
-        phi_l = phi[split[0] : split[1]]
-        phi_r = phi[split[1] : split[2]]
-        phi_g = phi[split[2] : split[3]]
+        split = np.cumsum([n_out, gx.size, kx.size])
+        phi_g = phi[split[0] : split[1]]
+        phi_k = phi[split[1] : split[2]]
         theta_g = coef_at(gx.ravel(), phi_g).reshape(gx.shape + y0.shape[:2])
-        theta_l = coef_at(left.ravel(), phi_l).reshape(left.shape + y0.shape[:2])
-        theta_r = coef_at(right.ravel(), phi_r).reshape(right.shape + y0.shape[:2])
+        theta_k = coef_at(kx.ravel(), phi_k).reshape(kx.shape + y0.shape[:2])
         th_g = th0 + _theta(trig, theta_g)  # (T, N+1, p, k)
         seg = jnp.sum(_quadrature.integrate_direction(th_g, gw[None]), axis=2)  # (T, N+1, 2)
         r_all = base + jnp.cumsum(seg, axis=1)  # at s_0..s_{N-1}, then L
         r_out, tip = r_all[:, :n_out], r_all[:, -1]
         frames = _check_frames(t.shape[0], jnp.max(jnp.abs(th_g), axis=(1, 2, 3)))
-        tr = trig[frames]
-        err = _quadrature.embedded_error(
-            th0 + _theta(tr, theta_l), th_g[frames], th0 + _theta(tr, theta_r), width[None], k
+        err = _quadrature.kronrod_error(
+            th_g[frames], th0 + _theta(trig[frames], theta_k), width[None], k
         )
         quad_err = jnp.max(jnp.sum(err, axis=(1, 2)))
         env_nodes = jnp.sum(_safe_norm(theta_g, -1), -1)
@@ -386,10 +384,11 @@ def _prefix(scene, s, t, opts, grid):
     need_points = any(o in want for o in ("r", "theta", "kappa"))
     parts = ([s] if need_points else []) + ([L[None]] if "tip" in want else [])
     pts = jnp.concatenate(parts)
-    # Unit positions on [0, 1]: Gauss nodes of p panels, then the p + 1 panel bounds (0 ... 1).
+    # Unit positions on [0, 1]: Gauss nodes of p panels, their Kronrod nodes, then the end (1).
     ux, uw = _quadrature.gauss_legendre_unit(k)
-    bounds = np.arange(p + 1) / p
-    unit = np.concatenate([(bounds[:-1, None] + ux[None, :] / p).ravel(), bounds])
+    kx = _quadrature.kronrod_unit(k)[0]
+    lefts = np.arange(p)[:, None] / p
+    unit = np.concatenate([(lefts + ux / p).ravel(), (lefts + kx / p).ravel(), [1.0]])
     c0, c2, c3 = _ode.frozen_operator(rod, omega, pts)  # (Np, n)
     if opts["prefix_method"] == "expm":
         phi = _ode.prefix_fundamental_expm(
@@ -416,7 +415,7 @@ def _prefix(scene, s, t, opts, grid):
     coef = f[:, None, :, None] * _rows(phi, index, y0[:, None], 2)  # (Np, Q, k, 2)
     n_g = p * k
     theta_g = coef[:, :n_g].reshape((pts.shape[0], p, k) + coef.shape[2:])
-    theta_b = coef[:, n_g:]  # (Np, p+1, k, 2)
+    theta_k = coef[:, n_g:-1].reshape((pts.shape[0], p, k + 1) + coef.shape[2:])
     theta_end = coef[:, -1]
     kappa_end = f[:, :, None] * _rows(phi_end, index, y0, 3)
 
@@ -427,8 +426,8 @@ def _prefix(scene, s, t, opts, grid):
     w = width[..., None] * jnp.asarray(uw, dtype)
     r_pts = scene.base.astype(dtype) + jnp.sum(_quadrature.integrate_direction(th, w[None]), axis=2)
     frames = _check_frames(t.shape[0], jnp.max(jnp.abs(th), axis=(1, 2, 3)))
-    th_b = th0 + _theta(trig[frames], theta_b)  # (F, Np, p+1)
-    err = _quadrature.embedded_error(th_b[..., :-1], th[frames], th_b[..., 1:], width[None], k)
+    th_k = th0 + _theta(trig[frames], theta_k)  # (F, Np, p, k+1)
+    err = _quadrature.kronrod_error(th[frames], th_k, width[None], k)
     quad_err = jnp.max(jnp.sum(err, axis=-1))
 
     env_t = jnp.max(jnp.sum(_safe_norm(coef, -1), -1))
@@ -457,7 +456,7 @@ def _simulate_core(scene, s, t, grid, opts):
     dtype = s.dtype
     eps = float(jnp.finfo(dtype).eps)
     L = scene.rod.length.astype(dtype)
-    quad_tol = opts["quad_tol"] if opts["quad_tol"] is not None else max(1e-8, 1e4 * eps) * L
+    quad_tol = opts["quad_tol"] if opts["quad_tol"] is not None else max(1e-10, 1e4 * eps) * L
     # θ itself carries a rounding error ~ eps |θ|, which moves r by up to eps |θ| L; for a huge θ
     # (overflowing growth) cos θ is meaningless and the rule comparison alone could miss it.
     quad_err = jnp.maximum(quad_err, 8 * eps * env_t * L)
@@ -632,7 +631,7 @@ def simulate(
             (continuous: between consecutive output points; prefix: over each $[0, s_i]$). With
             `quad_panels=None`, panels are chosen automatically and doubled (up to 4 times) until
             the quadrature error estimate meets `quad_tol` (concrete inputs only).
-        quad_tol: tolerance for the quadrature error estimate (default $10^{-8}L$ in float64).
+        quad_tol: tolerance for the quadrature error estimate (default $10^{-10}L$ in float64).
         quadrature: continuous scheme only. `"grid"`: integrate on the output points themselves
             (plus 0 and $L$) with 8th-order local interpolatory weights, error-checked against 6th
             order: no evaluation beyond the outputs. `"gauss"` (default): Gauss–Legendre panels
@@ -705,7 +704,7 @@ def simulate(
         _validate_scene(scene, s_np)
 
     if quad_nodes is None:
-        quad_nodes = 3 if scheme == "continuous" else 8
+        quad_nodes = 3 if scheme == "continuous" else 12
     auto = quad_panels is None
     if auto:
         n_int = max(len(s_np) - 1, 1)

@@ -2,10 +2,9 @@ r"""A uniform rod against the closed form (3.33) with $\alpha_\pm$, in both sche
 
 For constant R, rho, E the mode ODE has constant coefficients, so
 $b = \sum_k c_k e^{\lambda_k s}$ over $\lambda = \pm\alpha_+, \pm\alpha_-$ is exact, and both
-schemes
-must reproduce it (a prefix with frozen coefficients is then the same rod). The issue asks for b,
-theta and r to ~1e-10: b and theta are held to 1e-10 of their scale (max(1, max|.|)), r to 1e-10 L
-(r from adaptive quadrature of the exact theta, accurate to ~1e-13).
+schemes must reproduce it (a prefix with frozen coefficients is then the same rod). The issue
+asks for b, theta and r to ~1e-10: b and theta are held to 1e-10 of their scale (max(1, max|.|)),
+r to 1e-10 L (r from adaptive quadrature of the exact theta, accurate to ~1e-13).
 """
 
 import inspect
@@ -17,8 +16,11 @@ import pytest
 import reference as ref
 
 import jaxrod
-from jaxrod import _simulate
-from jaxrod import _ode
+from jaxrod import _ode, _simulate
+
+# the tolerances simulate uses by default (float64)
+RTOL, ATOL = _simulate.default_tolerances(jnp.float64)
+MAX_STEPS = inspect.signature(jaxrod.simulate).parameters["max_steps"].default
 
 S = np.linspace(0.0, ref.L, ref.N_POINTS)
 T = np.linspace(0.0, ref.T_END, ref.N_FRAMES)
@@ -97,10 +99,9 @@ def test_fundamental_matrix_continuous_is_closed_form():
     """
     rod = _uniform_scene().rod
     omega = jnp.asarray([ref.M * ref.P])
-    defaults = inspect.signature(jaxrod.simulate).parameters  # the tolerances simulate uses
     phi, ok, _ = _ode.continuous_fundamental(
-        rod, omega, jnp.asarray(S), solver=diffrax.Dopri8(), rtol=_simulate.default_tolerances(jnp.float64)[0],
-        atol=_simulate.default_tolerances(jnp.float64)[1], max_steps=defaults["max_steps"].default,
+        rod, omega, jnp.asarray(S), solver=diffrax.Dopri8(), rtol=RTOL,
+        atol=ATOL, max_steps=MAX_STEPS,
         adjoint=diffrax.RecursiveCheckpointAdjoint())
     assert bool(ok)
     want = _closed_form_phi(S)

@@ -23,8 +23,11 @@ import pytest
 import reference as ref
 
 import jaxrod
-from jaxrod import _simulate
-from jaxrod import _ode
+from jaxrod import _ode, _simulate
+
+# the tolerances simulate uses by default (float64)
+RTOL, ATOL = _simulate.default_tolerances(jnp.float64)
+MAX_STEPS = inspect.signature(jaxrod.simulate).parameters["max_steps"].default
 
 H = 0.02
 STENCIL = np.arange(-4, 5) * H
@@ -76,12 +79,11 @@ def _ref_coeffs(points):
 
 @pytest.fixture(scope="module")
 def continuous_states():
-    defaults = inspect.signature(jaxrod.simulate).parameters
     pts = (CENTRES[:, None] + STENCIL[None, :]).ravel()
     phi, ok, _ = _ode.continuous_fundamental(
         _core_rod(), jnp.asarray([W]), jnp.asarray(pts), solver=diffrax.Dopri8(),
-        rtol=_simulate.default_tolerances(jnp.float64)[0], atol=_simulate.default_tolerances(jnp.float64)[1],
-        max_steps=defaults["max_steps"].default, adjoint=diffrax.RecursiveCheckpointAdjoint())
+        rtol=RTOL, atol=ATOL,
+        max_steps=MAX_STEPS, adjoint=diffrax.RecursiveCheckpointAdjoint())
     assert bool(ok)
     return np.asarray(phi)[:, 0].reshape(len(CENTRES), len(STENCIL), 4, 4)
 
@@ -101,12 +103,11 @@ def test_residual_detects_a_missing_bprime_term(continuous_states):
 
 def test_continuous_state_without_bprime_solves_the_reduced_ode():
     """b_prime="zero" solves (4.4) without the B' b''' term."""
-    defaults = inspect.signature(jaxrod.simulate).parameters
     pts = (CENTRES[:, None] + STENCIL[None, :]).ravel()
     phi, ok, _ = _ode.continuous_fundamental(
         _core_rod("zero"), jnp.asarray([W]), jnp.asarray(pts), solver=diffrax.Dopri8(),
-        rtol=_simulate.default_tolerances(jnp.float64)[0], atol=_simulate.default_tolerances(jnp.float64)[1],
-        max_steps=defaults["max_steps"].default, adjoint=diffrax.RecursiveCheckpointAdjoint())
+        rtol=RTOL, atol=ATOL,
+        max_steps=MAX_STEPS, adjoint=diffrax.RecursiveCheckpointAdjoint())
     y = np.asarray(phi)[:, 0].reshape(len(CENTRES), len(STENCIL), 4, 4)
     chain, residual = _residuals(y, _ref_coeffs(CENTRES), drop_bprime=True)
     assert chain <= 1e-7 and residual <= 1e-7, (chain, residual)

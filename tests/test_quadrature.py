@@ -77,7 +77,10 @@ def test_error_estimate_covers_every_prefix():
     scene = jaxrod.Scene(rod, jaxrod.Drive(ref.P, [jaxrod.Mode(ref.M, bvp=appendix,
                                                                bvp_sin=mixed)]))
     s = np.linspace(ref.L / 40, ref.L, 40)
-    res = jaxrod.simulate(scene, scheme="prefix", s=s, t=T, throw=False)
+    # fixed panels (the automatic refinement recompiles per doubling): 3 panels of 8 nodes resolve
+    # every prefix but the resonant one
+    res = jaxrod.simulate(scene, scheme="prefix", s=s, t=T, throw=False, quad_nodes=8,
+                          quad_panels=3)
     want = ref.reference_prefix(ref.exponential_rod(ref.L, 1.0, ref.TAPER, ref.RHO, ref.E), ref.P,
                                 [ref.RefMode(ref.M, bvp=appendix, bvp_sin=mixed)], s, T)
     err = np.max(np.abs(np.asarray(res.r) - want.r))
