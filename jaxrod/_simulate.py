@@ -245,7 +245,14 @@ def _trig(t, omega_modes):
 
 def _theta(trig, coef):
     """θ = Σ_k coef[...,k,0] cos + coef[...,k,1] sin. trig (T,k,2), coef (P..., k, 2) -> (T, P...)."""
-    return jnp.einsum("tkc,...kc->t...", trig, coef)
+    # Explicit broadcasting, not einsum: the contraction (modes x 2) is tiny, and as a dot it would
+    # not fuse with the cos/sin that follow.
+    extra = (None,) * (coef.ndim - 2)
+    out = 0.0
+    for k in range(coef.shape[-2]):
+        out = out + trig[(slice(None), k, 0, *extra)] * coef[None, ..., k, 0]
+        out = out + trig[(slice(None), k, 1, *extra)] * coef[None, ..., k, 1]
+    return out
 
 
 def _check_frames(t_count, theta_max_per_frame, n_spread=8):
@@ -391,8 +398,27 @@ def _prefix(scene, s, t, opts, grid):
     unit = np.concatenate([(lefts + ux / p).ravel(), (lefts + kx / p).ravel(), [1.0]])
     c0, c2, c3 = _ode.frozen_operator(rod, omega, pts)  # (Np, n)
     if opts["prefix_method"] == "expm":
-        phi = _ode.prefix_fundamental_expm(
-            c0, c2, c3, pts[:, None] * unit[None, :], L, opts["squarings"]
+        # Φ(s_i (q + x)/p) = Φ(s_i/p)^q Φ(s_i x/p): exponentials for the offsets within one panel
+        # and for the panel shift only, then matrix products (2k + 2 exponentials per prefix
+        # instead of p (2k + 1) + 1).
+        offsets = np.concatenate([ux, kx, [1.0]]) / p
+        e = _ode.prefix_fundamental_expm(
+            c0, c2, c3, pts[:, None] * offsets[None, :], L, opts["squarings"]
+        )  # (Np, 2k+2, n, 4, 4)
+        e_off, shift = e[:, :-1], e[:, -1]
+        powers = [jnp.broadcast_to(jnp.eye(4, dtype=dtype), shift.shape)]
+        for _ in range(p):
+            powers.append(jnp.matmul(powers[-1], shift))
+        starts = jnp.stack(powers[:-1], axis=1)  # (Np, p, n, 4, 4)
+        nodes = jnp.matmul(starts[:, :, None], e_off[:, None])  # (Np, p, 2k+1, n, 4, 4)
+        tail = nodes.shape[3:]
+        phi = jnp.concatenate(
+            [
+                nodes[:, :, :k].reshape((nodes.shape[0], p * k) + tail),
+                nodes[:, :, k:].reshape((nodes.shape[0], p * (k + 1)) + tail),
+                powers[-1][:, None],
+            ],
+            axis=1,
         )
         ode_ok, steps = jnp.array(True), jnp.array(0)
     else:
