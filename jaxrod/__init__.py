@@ -25,8 +25,17 @@ from ._simulate import theta_basis as theta_basis
 __version__ = "0.1.0"
 
 
-def load_scene(name_or_path):
-    """Load a preset by name or a scene TOML file (see `jaxrod.io`)."""
+def load_scene(name_or_path, **solve_overrides):
+    """Load a preset by name or a scene TOML file into a `jaxrod.Scene` (see `jaxrod.io`).
+
+    `solve_overrides` replace `[solve]` keys (`scheme`, `amplitude`, `points`, `frames`, `t_end`,
+    `base`). File handling lives in `jaxrod.io`, outside the numerical core; it is imported here
+    lazily.
+
+    Example:
+        >>> import jaxrod
+        >>> scene = jaxrod.load_scene("appendix", points=50)
+    """
     from .io import load_scene as _load_scene
 
-    return _load_scene(name_or_path)
+    return _load_scene(name_or_path, **solve_overrides)
