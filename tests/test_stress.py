@@ -14,11 +14,20 @@ import sys
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks"))
-
-import reference  # noqa: E402
-import scenes  # noqa: E402
-import stability  # noqa: E402
+# benchmarks/ has its own `reference` module (independent of tests/reference.py): import it and the
+# scripts that use it with benchmarks/ first on the path, then restore whatever `reference` was.
+_BENCH = str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks")
+_saved = sys.modules.pop("reference", None)
+sys.path.insert(0, _BENCH)
+try:
+    import reference  # noqa: E402
+    import scenes  # noqa: E402
+    import stability  # noqa: E402
+finally:
+    sys.path.remove(_BENCH)
+    sys.modules.pop("reference", None)
+    if _saved is not None:
+        sys.modules["reference"] = _saved
 
 POINTS = 16
 FRAMES = 4
