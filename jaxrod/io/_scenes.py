@@ -55,7 +55,7 @@ _SECTIONS = {
     "scene": ("name", "description", "figure", "caption", "notes"),
     "rod": ("length", "radius", "density", "youngs_modulus", "bending_stiffness", "b_prime"),
     "drive": ("P", "modes"),
-    "solve": ("scheme", "amplitude", "points", "frames", "t_end", "base"),
+    "solve": ("scheme", "amplitude", "points", "frames", "t_end", "base", "base_angle"),
     "compare": ("rod", "value", "notes"),
     "metrics": ("distance_until", "notes"),
 }
@@ -382,6 +382,7 @@ class SceneSpec:
                 rod=the_rod,
                 drive=drive,
                 base=tuple(solve["base"]),
+                base_angle=solve.get("base_angle", 0.0),
                 settings=settings,
                 name=self.name,
             )
@@ -617,6 +618,8 @@ def scene_from_dict(data: dict, source: str = "<dict>") -> SceneSpec:
         "t_end": ctx.number(s["t_end"], "solve.t_end", nonneg=True),
         "base": ctx.vector(s["base"], "solve.base", 2),
     }
+    if "base_angle" in solve:  # a rigid rotation of the rod about its base (radians)
+        out["solve"]["base_angle"] = ctx.number(solve["base_angle"], "solve.base_angle")
 
     if "compare" in data:
         compare = ctx.table(data["compare"], "compare")
