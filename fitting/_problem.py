@@ -1,0 +1,574 @@
+r"""What is fitted, and the map from fitted parameters to a `jaxrod.Scene`.
+
+Internally everything is nondimensional: lengths in units of the rod length $L$ and time in units of
+$T/2\pi$ ($T$ the beat period), so the rod has length 1 and the beat period is $2\pi$. The model is
+not dimensionally homogeneous (4.4 adds $I\,b''$ to $b$), so the change of variables is worked out
+term by term. With $s = L s'$, $t = t' T / 2\pi$ and $\omega_0 = 2\pi/T$, the nondimensional scene
+
+$$R'(s') = R(Ls')/\sqrt{L},\quad \rho'(s') = \rho(Ls')\,L^2\omega_0^2,\quad E' = E,\quad
+B'(s') = B(Ls')/L^2,\quad P' = P/\omega_0,$$
+
+has companion coefficients $c_0' = c_0 L^4$, $c_2' = c_2 L^2$, $c_3' = c_3 L$ (those of $b(Ls')$),
+and $r' = r/L$ exactly when $\gamma'_j = L^j\gamma_j$ (amplitude "equation", $\theta =
+-b''/(m^2P^2\rho)$) or $\gamma'_j = L^{j-4}\gamma_j$ (amplitude "appendix", $\theta =
+-(P^2\rho/m^2)\,b''$). A test checks this against `jaxrod.simulate` in both units.
+
+Parameters (a dict pytree of float64 arrays, "natural" O(1) scales):
+
+- `radius`: log R at K uniform knots (`LogSpline`, data units), or a named family's parameters
+  (log of positive ones, lengths in units of L);
+- `stiffness`: $\sigma$, a factor $e^\sigma$ on $E$ (or on a given $B(s)$) — i.e. on $E/\rho$;
+- `P`: $\log(P/P_0)$;
+- `angle`: a rigid rotation of the rod about its base (rad; `Scene.base_angle`);
+- `base`: the base position offset, in units of L;
+- `gamma`, `delta`: (modes, 4) initial conditions, preconditioned: $\gamma' = u \odot c$ with $c$
+  fixed at the start so that each column of the $\theta$ basis has unit RMS ($u$ is in radians).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxrod
+
+FIT_NAMES = ("radius", "gamma", "delta", "P", "angle", "base", "stiffness")
+LINEAR_NAMES = ("gamma", "delta")
+DEFAULT_FIT = ("radius", "gamma", "delta", "angle")
+
+# name -> (profile class, [(field, transform)]); fields not listed keep the base/initial value.
+# transforms: "log" (value = exp p), "linear" (value = p), "length" (value = p L),
+# "log_length" (value = exp(p) L), "per_length" (value = p / L).
+FAMILIES: dict[str, tuple[type, list[tuple[str, str]]]] = {
+    "constant": (jaxrod.Constant, [("value", "log")]),
+    "exponential": (jaxrod.Exponential, [("scale", "log"), ("rate", "per_length")]),
+    "sinusoidal": (
+        jaxrod.Sinusoidal,
+        [
+            ("amplitude", "log"),
+            ("frequency", "per_length"),
+            ("phase", "linear"),
+            ("offset", "linear"),
+        ],
+    ),
+    "gaussian": (
+        jaxrod.Gaussian,
+        [
+            ("amplitude", "linear"),
+            ("centre", "length"),
+            ("width", "log_length"),
+            ("slope", "per_length"),
+            ("offset", "linear"),
+        ],
+    ),
+}
+RADIUS_FAMILIES = ("logspline", *FAMILIES)
+
+# Default structure when no base scene is given, chosen in nondimensional units so that the rod is
+# in the regime where R(s) matters (seed NOTES item 5): sperm number Sp = (omega^2 rho/B)^(1/4) = 3
+# for the lowest mode, with R' = 0.3 (then c2 = I c0 ~ 0.5: the I b'' term is small but present).
+DEFAULT_SPERM_NUMBER = 3.0
+DEFAULT_RADIUS_ND = 0.3
+
+
+class FitConfigError(ValueError):
+    """A bad fitting option (names the option and its value)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FitConfig:
+    """Options of a fit. Every field has a default; see `fitting.fit`.
+
+    Attributes:
+        fit: names of what is fitted, from `FIT_NAMES`.
+        radius_family: "logspline" (log R on a natural cubic spline with `knots` knots) or a family
+            in `FAMILIES`.
+        knots: K for the log-spline.
+        modes: frequency multipliers m (None: the base scene's, or (1,)).
+        scheme: "continuous" or "prefix" (None: the base scene's).
+        amplitude: "equation" or "appendix" (None: the base scene's).
+        on: "auto" (centre-lines when the target has them), "centerline" or "tip".
+        method: "varpro" (gamma/delta solved by Gauss-Newton inside the loss) or "joint".
+        starts: number of starts (the first from the data, the others perturbed).
+        adam_steps, adam_lr, lbfgs_steps: the two optax phases (0 skips a phase).
+        polish_steps: Levenberg–Marquardt steps on all parameters at the end (0 skips it).
+        inner_steps: at most this many Gauss-Newton iterations of the variable projection per
+            loss evaluation (warm-started; they stop once converged).
+        patience, rtol: early stopping (relative improvement below rtol for `patience` steps).
+        max_points: use at most this many centre-line points (evenly spread) in the loss.
+        seed: random seed for the perturbed starts.
+        quad_panels: quadrature panels for the fit (None: chosen from the initial scene).
+    """
+
+    fit: tuple[str, ...] = DEFAULT_FIT
+    radius_family: str = "logspline"
+    knots: int = 5
+    modes: tuple[float, ...] | None = None
+    scheme: str | None = None
+    amplitude: str | None = None
+    on: str = "auto"
+    method: str = "varpro"
+    starts: int = 2
+    adam_steps: int = 60
+    adam_lr: float = 0.03
+    lbfgs_steps: int = 150
+    polish_steps: int = 30
+    inner_steps: int = 10
+    patience: int = 10
+    rtol: float = 1e-8
+    max_points: int | None = 41
+    seed: int = 0
+    quad_panels: int | None = None
+
+    def __post_init__(self):
+        fit = tuple(dict.fromkeys(self.fit))
+        for name in fit:
+            if name not in FIT_NAMES:
+                hint = ""
+                if name in ("youngs_modulus", "density", "E", "rho"):
+                    hint = (
+                        " (E and rho enter the model only as E/rho: fit `stiffness`, a scale on "
+                        "E/rho)"
+                    )
+                raise FitConfigError(f"`fit` entry {name!r} is not one of {FIT_NAMES}{hint}.")
+        if not fit:
+            raise FitConfigError(f"`fit` is empty: name at least one of {FIT_NAMES}.")
+        object.__setattr__(self, "fit", fit)
+        if self.radius_family not in RADIUS_FAMILIES:
+            raise FitConfigError(
+                f"`radius_family` must be one of {RADIUS_FAMILIES}, got {self.radius_family!r}."
+            )
+        if not (isinstance(self.knots, (int, np.integer)) and self.knots >= 2):
+            raise FitConfigError(f"`knots` must be an integer >= 2, got {self.knots!r}.")
+        if self.modes is not None:
+            modes = tuple(float(m) for m in self.modes)
+            if not modes or any(not (math.isfinite(m) and m > 0) for m in modes):
+                raise FitConfigError(f"`modes` must be positive numbers, got {self.modes!r}.")
+            if len(set(modes)) != len(modes):
+                raise FitConfigError(f"`modes` repeat a value: {self.modes!r}.")
+            object.__setattr__(self, "modes", modes)
+        if self.scheme is not None and self.scheme not in jaxrod._scene.SCHEMES:
+            raise FitConfigError(f"`scheme` must be 'continuous' or 'prefix', got {self.scheme!r}.")
+        if self.amplitude is not None and self.amplitude not in jaxrod._scene.AMPLITUDES:
+            raise FitConfigError(
+                f"`amplitude` must be 'equation' or 'appendix', got {self.amplitude!r}."
+            )
+        if self.on not in ("auto", "centerline", "tip"):
+            raise FitConfigError(f"`on` must be 'auto', 'centerline' or 'tip', got {self.on!r}.")
+        if self.method not in ("varpro", "joint"):
+            raise FitConfigError(f"`method` must be 'varpro' or 'joint', got {self.method!r}.")
+        for name in ("starts",):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and v >= 1):
+                raise FitConfigError(f"`{name}` must be an integer >= 1, got {v!r}.")
+        for name in ("adam_steps", "lbfgs_steps", "polish_steps", "inner_steps", "patience"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and v >= 0):
+                raise FitConfigError(f"`{name}` must be an integer >= 0, got {v!r}.")
+        if not (self.adam_lr > 0 and math.isfinite(self.adam_lr)):
+            raise FitConfigError(f"`adam_lr` must be positive, got {self.adam_lr!r}.")
+        if self.max_points is not None and self.max_points < 2:
+            raise FitConfigError(f"`max_points` must be >= 2 or None, got {self.max_points!r}.")
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+class Warp(jaxrod.AbstractProfile):
+    r"""$f'(s') = \text{factor}\cdot f(\text{length}\cdot s')$: a profile seen in other units."""
+
+    inner: Any
+    length: jax.Array
+    factor: jax.Array
+
+    def __call__(self, s):
+        return self.factor * self.inner(self.length * s)
+
+
+def _warp(profile, length, factor):
+    if isinstance(profile, jaxrod.Constant):
+        return jaxrod.Constant(profile.value * factor)
+    return Warp(profile, jnp.asarray(length, float), jnp.asarray(factor, float))
+
+
+def _transform(kind: str, p, L):
+    if kind == "log":
+        return jnp.exp(p)
+    if kind == "linear":
+        return p
+    if kind == "length":
+        return p * L
+    if kind == "log_length":
+        return jnp.exp(p) * L
+    if kind == "per_length":
+        return p / L
+    raise AssertionError(kind)
+
+
+def _untransform(kind: str, v, L):
+    v = float(v)
+    if kind == "log":
+        if v <= 0:
+            raise FitConfigError(f"a positive radius-family parameter is {v!r}.")
+        return math.log(v)
+    if kind == "linear":
+        return v
+    if kind == "length":
+        return v / L
+    if kind == "log_length":
+        return math.log(v / L)
+    if kind == "per_length":
+        return v * L
+    raise AssertionError(kind)
+
+
+def _sample_profile(profile, s):
+    return np.asarray(jax.vmap(profile)(jnp.asarray(s, float)))
+
+
+def default_base_scene(length: float, period: float, modes: Sequence[float]) -> jaxrod.Scene:
+    """The structure used when no base scene is given (in data units; see module docstring).
+
+    R' = 0.3 and E'/rho' chosen so that the lowest mode has sperm number 3; rho = 1 in data units.
+    """
+    omega0 = 2 * math.pi / period
+    m_min = min(modes)
+    radius = DEFAULT_RADIUS_ND * math.sqrt(length)
+    inertia_nd = math.pi * DEFAULT_RADIUS_ND**4 / 4
+    rho_nd = 1.0 * length**2 * omega0**2
+    # Sp^4 = (m_min P')^2 rho' / (E I') with m_min P' = 1.
+    youngs = rho_nd / (inertia_nd * DEFAULT_SPERM_NUMBER**4)
+    P = omega0 / m_min
+    drive = jaxrod.Drive(P, [jaxrod.Mode(m, np.zeros(4), np.zeros(4)) for m in modes])
+    rod = jaxrod.Rod(length, radius=radius, density=1.0, youngs_modulus=youngs)
+    return jaxrod.Scene(rod, drive, name="fit-default")
+
+
+@dataclasses.dataclass(frozen=True)
+class Scales:
+    """Length L and period T of the nondimensionalisation (data units)."""
+
+    length: float
+    period: float
+
+    @property
+    def omega0(self) -> float:
+        return 2 * math.pi / self.period
+
+
+class Problem(eqx.Module):
+    """A fitting problem: the target in nondimensional units and the map params -> prediction.
+
+    Build with `fitting.build_problem`. All array fields are constants of the fit; the methods are
+    pure and jittable functions of a params dict.
+    """
+
+    base_scene: jaxrod.Scene  # data units
+    s_nd: tuple[float, ...] | None = eqx.field(static=True)  # None for tip fits
+    t_nd: tuple[float, ...] = eqx.field(static=True)
+    data: jax.Array  # (T, N, 2) or (T, 2) nondim target
+    weights: jax.Array  # broadcastable to data[..., 0], normalised to sum 1
+    base_nd: jax.Array  # (2,)
+    precond: jax.Array  # (M, 4) gamma/delta preconditioner c
+    fixed_gamma: jax.Array  # (M, 4) nondim gamma' when not fitted
+    fixed_delta: jax.Array
+    family_fixed: Any  # radius family: the base profile (fields not fitted) or None
+    length: float = eqx.field(static=True)
+    period: float = eqx.field(static=True)
+    P0: float = eqx.field(static=True)  # nondim P' of the start (P' = P0 exp(p_P))
+    modes: tuple[float, ...] = eqx.field(static=True)
+    fit: tuple[str, ...] = eqx.field(static=True)
+    radius_family: str = eqx.field(static=True)
+    knots: int = eqx.field(static=True)
+    scheme: str = eqx.field(static=True)
+    amplitude: str = eqx.field(static=True)
+    on: str = eqx.field(static=True)
+    quad_panels: int = eqx.field(static=True)
+
+    # ----------------------------------------------------------------------------------------------
+    @property
+    def scales(self) -> Scales:
+        return Scales(self.length, self.period)
+
+    @property
+    def n_modes(self) -> int:
+        return len(self.modes)
+
+    def linear_names(self) -> tuple[str, ...]:
+        return tuple(n for n in LINEAR_NAMES if n in self.fit)
+
+    def split(self, params: dict, method: str) -> tuple[dict, dict]:
+        """(outer, inner): inner holds gamma/delta for the variable projection."""
+        if method == "joint":
+            return dict(params), {}
+        inner = {k: v for k, v in params.items() if k in LINEAR_NAMES}
+        outer = {k: v for k, v in params.items() if k not in LINEAR_NAMES}
+        return outer, inner
+
+    # ----------------------------------------------------------------------------------------------
+    def radius_data(self, params: dict):
+        """R(s) in data units for these params (a jaxrod profile)."""
+        L = self.length
+        if "radius" not in params:
+            return self.base_scene.rod.radius
+        p = params["radius"]
+        if self.radius_family == "logspline":
+            return jaxrod.LogSpline(p, L)
+        cls, fields = FAMILIES[self.radius_family]
+        base = self.family_fixed
+        values = {f: getattr(base, f) for f in _family_fields(cls)}
+        for i, (field, kind) in enumerate(fields):
+            values[field] = _transform(kind, p[i], L)
+        return cls(**values)
+
+    def gamma_delta_nd(self, params: dict):
+        """Nondimensional (gamma', delta'), each (M, 4)."""
+        g = params["gamma"] * self.precond if "gamma" in params else self.fixed_gamma
+        d = params["delta"] * self.precond if "delta" in params else self.fixed_delta
+        return g, d
+
+    def stiffness_factor(self, params: dict):
+        return jnp.exp(params["stiffness"]) if "stiffness" in params else jnp.asarray(1.0)
+
+    def P_nd(self, params: dict):
+        return self.P0 * (jnp.exp(params["P"]) if "P" in params else 1.0)
+
+    def angle(self, params: dict):
+        return params["angle"] if "angle" in params else jnp.asarray(0.0)
+
+    def base_position_nd(self, params: dict):
+        return self.base_nd + (params["base"] if "base" in params else 0.0)
+
+    def scene_nd(self, params: dict) -> jaxrod.Scene:
+        """The nondimensional scene (L = 1, period 2 pi) for these params."""
+        L, w0 = self.length, 2 * math.pi / self.period
+        rod = self.base_scene.rod
+        k = self.stiffness_factor(params)
+        radius = _warp(self.radius_data(params), L, L**-0.5)
+        density = _warp(rod.density, L, L**2 * w0**2)
+        stiffness = None if rod.stiffness is None else _warp(rod.stiffness, L, k / L**2)
+        if rod.b_prime_mode == "given":
+            b_prime = _warp(rod.b_prime, L, k / L)
+        else:
+            b_prime = rod.b_prime_mode
+        rod_nd = jaxrod.Rod(
+            1.0,
+            radius=radius,
+            density=density,
+            youngs_modulus=rod.youngs_modulus * k,
+            stiffness=stiffness,
+            b_prime=b_prime,
+        )
+        g, d = self.gamma_delta_nd(params)
+        modes = [jaxrod.Mode(m, g[i], d[i]) for i, m in enumerate(self.modes)]
+        drive = jaxrod.Drive(self.P_nd(params), modes)
+        settings = jaxrod.Settings(scheme=self.scheme, amplitude=self.amplitude)
+        return jaxrod.Scene(
+            rod_nd,
+            drive,
+            base=self.base_position_nd(params),
+            settings=settings,
+            base_angle=self.angle(params),
+        )
+
+    def scene_data(self, params: dict, settings: jaxrod.Settings | None = None) -> jaxrod.Scene:
+        """The same scene in the data's units (what fit.toml holds)."""
+        L, w0 = self.length, 2 * math.pi / self.period
+        rod = self.base_scene.rod
+        k = self.stiffness_factor(params)
+        g_nd, d_nd = self.gamma_delta_nd(params)
+        j = jnp.arange(4)
+        power = j if self.amplitude == "equation" else j - 4
+        conv = jnp.asarray(L, float) ** (-power)
+        modes = [jaxrod.Mode(m, g_nd[i] * conv, d_nd[i] * conv) for i, m in enumerate(self.modes)]
+        drive = jaxrod.Drive(self.P_nd(params) * w0, modes)
+        new_rod = jaxrod.Rod(
+            L,
+            radius=self.radius_data(params),
+            density=rod.density,
+            youngs_modulus=rod.youngs_modulus * k,
+            stiffness=None if rod.stiffness is None else _warp(rod.stiffness, 1.0, k),
+            b_prime=rod.b_prime_mode if rod.b_prime_mode != "given" else _warp(rod.b_prime, 1.0, k),
+        )
+        if settings is None:
+            settings = jaxrod.Settings(scheme=self.scheme, amplitude=self.amplitude)
+        return jaxrod.Scene(
+            new_rod,
+            drive,
+            base=self.base_position_nd(params) * L,
+            settings=settings,
+            name="fit",
+            base_angle=self.angle(params),
+        )
+
+    # ----------------------------------------------------------------------------------------------
+    def predict_nd(
+        self, params: dict, *, s_nd=None, t_nd=None, on=None, adjoint=None, validity=False
+    ):
+        """Model output in nondimensional units: (T, N, 2) centre-lines or (T, 2) tip path."""
+        on = self.on if on is None else on
+        s_nd = np.asarray(self.s_nd if s_nd is None else s_nd, float)
+        t_nd = np.asarray(self.t_nd if t_nd is None else t_nd, float)
+        scene = self.scene_nd(params)
+        # a scene that needs more ODE steps than this is pathological for a fit (and a non-finite
+        # trial step would otherwise grind through the core's default 16384 steps before failing)
+        kwargs = {"max_steps": 4096}
+        if adjoint is not None:
+            kwargs["adjoint"] = adjoint
+        if on == "centerline":
+            res = jaxrod.simulate(
+                scene,
+                s=s_nd,
+                t=t_nd,
+                outputs=("r",),
+                throw=False,
+                quad_panels=self.quad_panels,
+                **kwargs,
+            )
+            out = res.r
+        else:
+            res = jaxrod.simulate(
+                scene,
+                s=np.array([0.0, 1.0]),
+                t=t_nd,
+                outputs=("tip",),
+                throw=False,
+                quad_panels=self.quad_panels,
+                **kwargs,
+            )
+            out = res.tip
+        # the base angle is the scene's (a rigid rotation about the base)
+        return (out, res.validity) if validity else out
+
+    def residuals(self, params: dict, adjoint=None):
+        """Weighted residuals, flattened: sum of squares = the loss."""
+        diff = self.predict_nd(params, adjoint=adjoint) - self.data
+        return (jnp.sqrt(self.weights)[..., None] * diff).ravel()
+
+    def loss(self, params: dict):
+        r"""Weighted mean squared distance (nondimensional): $\sum_i w_i|r_i - r_i^*|^2$,
+        $\sum w_i = 1$. The RMS distance in data units is $L\sqrt{\text{loss}}$."""
+        res = self.residuals(params)
+        return jnp.sum(res**2)
+
+    @property
+    def n_data(self) -> int:
+        return (
+            int(np.count_nonzero(np.broadcast_to(np.asarray(self.weights), self.data.shape[:-1])))
+            * 2
+        )
+
+
+def _family_fields(cls) -> list[str]:
+    return [f.name for f in dataclasses.fields(cls)]
+
+
+def family_initial(family: str, base_radius, L: float) -> tuple[Any, np.ndarray]:
+    """(profile holding the unfitted fields, initial unconstrained params) for a radius family."""
+    cls, fields = FAMILIES[family]
+    if isinstance(base_radius, cls):
+        prof = base_radius
+    else:
+        grid = np.linspace(0.0, L, 65)
+        vals = _sample_profile(base_radius, grid)
+        mean = float(np.mean(vals))
+        if family == "constant":
+            prof = jaxrod.Constant(mean)
+        elif family == "exponential":
+            slope, icpt = np.polyfit(grid, np.log(vals), 1)
+            prof = jaxrod.Exponential(math.exp(icpt), slope)
+        elif family == "sinusoidal":
+            prof = jaxrod.Sinusoidal(mean / 3, 2 * math.pi / L, 0.0, 3.0)
+        else:
+            prof = jaxrod.Gaussian(mean / 2, L / 2, L / 4, 0.0, mean)
+    p0 = np.array([_untransform(kind, getattr(prof, f), L) for f, kind in fields])
+    return prof, p0
+
+
+def parameter_names(problem: Problem) -> dict[str, list[str]]:
+    """Per params key, the names of its scalar entries (flattened, C order)."""
+    names: dict[str, list[str]] = {}
+    for key in problem.fit:
+        if key == "radius":
+            if problem.radius_family == "logspline":
+                K = problem.knots
+                names[key] = [f"log_radius[s={problem.length * i / (K - 1):.4g}]" for i in range(K)]
+            else:
+                names[key] = [
+                    f"{problem.radius_family}.{f}"
+                    + {
+                        "log": " (log)",
+                        "log_length": " (log, /L)",
+                        "per_length": " (*L)",
+                        "length": " (/L)",
+                        "linear": "",
+                    }[kind]
+                    for f, kind in FAMILIES[problem.radius_family][1]
+                ]
+        elif key in LINEAR_NAMES:
+            names[key] = [f"{key}[m={m:g}][{j}]" for m in problem.modes for j in range(4)]
+        elif key == "stiffness":
+            names[key] = ["log_stiffness_scale"]
+        elif key == "P":
+            names[key] = ["log_P_factor"]
+        elif key == "angle":
+            names[key] = ["base_angle"]
+        elif key == "base":
+            names[key] = ["base_x/L", "base_y/L"]
+    return names
+
+
+def flatten(params: dict, keys: Sequence[str]) -> np.ndarray:
+    return np.concatenate([np.ravel(np.asarray(params[k])) for k in keys]) if keys else np.zeros(0)
+
+
+def unflatten(vec, like: dict, keys: Sequence[str]) -> dict:
+    out, i = {}, 0
+    for k in keys:
+        shape = np.shape(like[k])
+        n = int(np.prod(shape)) if shape else 1
+        out[k] = jnp.reshape(vec[i : i + n], shape)
+        i += n
+    return out
+
+
+def params_from_scene(problem: Problem, scene: jaxrod.Scene, angle: float = 0.0) -> dict:
+    """The params (in `problem`'s parametrisation) of a data-unit scene with the same structure
+    family: R(s) sampled at the knots (log-spline) or read from the family, gamma/delta converted.
+    Used to evaluate a known truth (tests) and to start from a scene."""
+    L = problem.length
+    p: dict = {}
+    if "radius" in problem.fit:
+        if problem.radius_family == "logspline":
+            knots = np.linspace(0.0, L, problem.knots)
+            p["radius"] = jnp.asarray(np.log(_sample_profile(scene.rod.radius, knots)))
+        else:
+            _, vals = family_initial(problem.radius_family, scene.rod.radius, L)
+            p["radius"] = jnp.asarray(vals)
+    if "stiffness" in problem.fit:
+        p["stiffness"] = jnp.asarray(
+            math.log(float(scene.rod.youngs_modulus) / float(problem.base_scene.rod.youngs_modulus))
+        )
+    if "P" in problem.fit:
+        p["P"] = jnp.asarray(
+            math.log(float(scene.drive.P) * problem.period / (2 * math.pi) / problem.P0)
+        )
+    if "angle" in problem.fit:
+        p["angle"] = jnp.asarray(float(angle))
+    if "base" in problem.fit:
+        p["base"] = jnp.asarray(np.asarray(scene.base) / L) - problem.base_nd
+    j = np.arange(4)
+    power = j if problem.amplitude == "equation" else j - 4
+    by_m = {float(m.m): m for m in scene.drive.modes}
+    for key in LINEAR_NAMES:
+        if key in problem.fit:
+            vals = np.stack([np.asarray(getattr(by_m[m], key)) * L**power for m in problem.modes])
+            p[key] = jnp.asarray(vals / np.asarray(problem.precond))
+    return p

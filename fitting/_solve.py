@@ -1,0 +1,282 @@
+r"""The optimisation: losses (joint or variable projection), one jitted NaN-safe step, the loop.
+
+**Variable projection.** For a fixed structure, $\theta$ is linear in $\gamma$/$\delta$ and $r$ is a
+smooth function of $\theta$, so the inner problem $\min_u \|\text{res}(p, u)\|^2$ is solved by a few
+damped Gauss–Newton (Levenberg–Marquardt) steps warm-started from the previous $u$; the outer loss
+is $f(p) = \|\text{res}(p, u^*(p))\|^2$ and its gradient is $\partial_p\|\text{res}(p, u)\|^2$ at $u
+= u^*$ (the envelope theorem: $\partial_u\|\text{res}\|^2 = 0$ at the inner optimum), so no
+derivative flows through the inner iterations.
+
+**The step.** One `eqx.filter_jit` function per (problem, optimiser), asserted to trace once
+(`eqx.debug.assert_max_traces`): it proposes an update with any `optax.GradientTransformation`
+(L-BFGS gets `value`, `grad` and `value_fn` for its line search), evaluates the loss and gradient at
+the candidate and applies it only if both are finite; a rejected step shrinks the next proposal by
+4, an accepted one lets it grow back.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optax
+from jax.flatten_util import ravel_pytree
+
+from ._problem import Problem
+
+
+def _lm_loop(problem: Problem, outer: dict, inner: dict, steps: int, damping, rtol=1e-12) -> dict:
+    """At most `steps` Levenberg–Marquardt iterations in `inner`, stopping once an accepted step
+    improves the loss by less than `rtol` (relative). Not meant to be differentiated."""
+    x0, unravel = ravel_pytree(inner)
+    if x0.size == 0 or steps == 0:
+        return inner
+    eye = jnp.eye(x0.size, dtype=x0.dtype)
+
+    def res_fn(x):
+        # forward-mode Jacobians through diffrax need its ForwardMode adjoint
+        return problem.residuals({**outer, **unravel(x)}, adjoint=diffrax.ForwardMode())
+
+    def cond(carry):
+        k, _, _, done = carry
+        return (k < steps) & ~done
+
+    def body(carry):
+        k, x, lam, _ = carry
+        r, jvp = jax.linearize(res_fn, x)
+        J = jax.vmap(jvp, out_axes=1)(eye)
+        JTJ = J.T @ J
+        g = J.T @ r
+        d = jnp.diag(JTJ)
+        reg = lam * (d + 1e-9 * jnp.max(d) + 1e-300)
+        dx = -jnp.linalg.solve(JTJ + jnp.diag(reg), g)
+        x_new = x + dx
+        r_new = res_fn(x_new)
+        f, f_new = jnp.sum(r**2), jnp.sum(r_new**2)
+        ok = jnp.isfinite(f_new) & jnp.all(jnp.isfinite(x_new)) & (f_new <= f) & jnp.isfinite(f)
+        done = (ok & (f - f_new <= rtol * f)) | ~jnp.isfinite(f)
+        x = jnp.where(ok, x_new, x)
+        lam = jnp.clip(jnp.where(ok, lam * 0.3, lam * 10.0), 1e-12, 1e12)
+        return k + 1, x, lam, done
+
+    init = (jnp.asarray(0), x0, jnp.asarray(damping, x0.dtype), jnp.asarray(False))
+    _, x, _, _ = jax.lax.while_loop(cond, body, init)
+    return unravel(x)
+
+
+@eqx.filter_jit
+def _lm_jit(problem, outer, inner, steps, damping):
+    return _lm_loop(problem, outer, inner, steps, damping)
+
+
+def lm_solve(problem: Problem, outer: dict, inner: dict, steps: int, damping: float = 1e-3) -> dict:
+    """Levenberg–Marquardt in `inner` with `outer` fixed (jitted; not differentiated)."""
+    return _lm_jit(problem, outer, inner, int(steps), float(damping))
+
+
+def make_objective(problem: Problem, method: str, inner_steps: int):
+    """`objective(params, inner0) -> (loss, inner)` for the chosen method."""
+    if method == "joint":
+
+        def objective(params, inner0):
+            return problem.loss(params), inner0
+
+    else:
+
+        def objective(params, inner0):
+            outer = jax.lax.stop_gradient(params)
+            inner = _lm_loop(problem, outer, inner0, inner_steps, 1e-3)
+            inner = jax.lax.stop_gradient(inner)
+            return problem.loss({**params, **inner}), inner
+
+    return objective
+
+
+class Carry(eqx.Module):
+    """The optimiser's state between steps (all arrays: checkpointable as leaves)."""
+
+    params: dict
+    inner: dict
+    opt_state: Any
+    loss: jax.Array
+    grad: dict
+    scale: jax.Array
+    rejects: jax.Array  # consecutive rejected steps
+    total_rejects: jax.Array
+    steps: jax.Array
+
+
+def _strong(tree):
+    """Drop weak types, so the carry's type is the same before and after a step (no retrace)."""
+    return jax.tree_util.tree_map(
+        lambda x: jax.lax.convert_element_type(x, jnp.asarray(x).dtype), tree
+    )
+
+
+def _all_finite(tree) -> jax.Array:
+    leaves = [jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]
+    return jnp.all(jnp.stack(leaves)) if leaves else jnp.asarray(True)
+
+
+class Stepper:
+    """The `init` and jitted `step` of one optimiser on one problem.
+
+    `step` is compiled once: calling it again with a carry of the same structure (any start, any
+    values) does not retrace — `eqx.debug.assert_max_traces(max_traces=1)` raises if it would.
+    `value_and_grad` (jitted, shared between optimisers of the same objective) serves `init`.
+    """
+
+    def __init__(
+        self, problem: Problem, method: str, optimizer, inner_steps: int, value_and_grad=None
+    ):
+        if not isinstance(optimizer, optax.GradientTransformation):
+            raise ValueError(
+                f"`optimizer` must be an optax.GradientTransformation, got {optimizer!r}."
+            )
+        opt = optax.with_extra_args_support(optimizer)
+        objective = make_objective(problem, method, inner_steps)
+        vg_raw = jax.value_and_grad(objective, has_aux=True)
+        vg = value_and_grad if value_and_grad is not None else eqx.filter_jit(vg_raw)
+        self.optimizer = opt
+        self.value_and_grad = vg
+
+        def init(params, inner):
+            (value, inner), grad = vg(params, inner)
+            zero = jnp.asarray(0, jnp.int32)
+            carry = Carry(
+                params=params,
+                inner=inner,
+                opt_state=opt.init(params),
+                loss=value,
+                grad=grad,
+                scale=jnp.asarray(1.0, value.dtype),
+                rejects=zero,
+                total_rejects=zero,
+                steps=zero,
+            )
+            return _strong(carry)
+
+        @eqx.filter_jit
+        @eqx.debug.assert_max_traces(max_traces=1)
+        def step(carry: Carry) -> Carry:
+            def value_fn(p):
+                return objective(p, carry.inner)[0]
+
+            updates, new_state = opt.update(
+                carry.grad,
+                carry.opt_state,
+                carry.params,
+                value=carry.loss,
+                grad=carry.grad,
+                value_fn=value_fn,
+            )
+            updates = jax.tree_util.tree_map(lambda u: carry.scale * u, updates)
+            cand = optax.apply_updates(carry.params, updates)
+            (value, inner), grad = vg_raw(cand, carry.inner)
+            ok = jnp.isfinite(value) & _all_finite(grad) & _all_finite(cand) & _all_finite(inner)
+
+            def pick(a, b):
+                return jax.tree_util.tree_map(lambda x, y: jnp.where(ok, x, y), a, b)
+
+            new = Carry(
+                params=pick(cand, carry.params),
+                inner=pick(inner, carry.inner),
+                opt_state=pick(new_state, carry.opt_state),
+                loss=jnp.where(ok, value, carry.loss),
+                grad=pick(grad, carry.grad),
+                scale=jnp.where(ok, jnp.minimum(1.0, 2.0 * carry.scale), 0.25 * carry.scale),
+                rejects=jnp.where(ok, 0, carry.rejects + 1),
+                total_rejects=carry.total_rejects + jnp.where(ok, 0, 1),
+                steps=carry.steps + 1,
+            )
+            return _strong(new)
+
+        self.init = init
+        self.step = step
+        self.objective = objective
+
+
+def default_adam(lr: float) -> optax.GradientTransformation:
+    """`clip_by_global_norm(1)` then Adam: robust first phase from a data-driven start."""
+    return optax.chain(optax.clip_by_global_norm(1.0), optax.adam(lr))
+
+
+def default_lbfgs() -> optax.GradientTransformation:
+    """`optax.lbfgs()` with its zoom line search (small, smooth problems)."""
+    return optax.lbfgs()
+
+
+class LMCarry(eqx.Module):
+    """State of the Gauss–Newton polish."""
+
+    params: dict
+    inner: dict
+    lam: jax.Array
+    loss: jax.Array
+    rejects: jax.Array
+    total_rejects: jax.Array
+    steps: jax.Array
+
+
+class GaussNewtonPolish:
+    r"""Levenberg–Marquardt on all fitted parameters at once: the last phase.
+
+    The loss is a sum of squares, so near the optimum Gauss–Newton converges much faster than
+    first-order or quasi-Newton methods along the narrow, curved valleys that weakly identified
+    combinations (R near the base with $\gamma_0$, say) create. A step is taken only if the loss
+    decreases and stays finite; otherwise the damping grows by 10. Same `init`/`step` interface as
+    `Stepper`, compiled once.
+    """
+
+    def __init__(self, problem: Problem, damping: float = 1e-3):
+        self.problem = problem
+
+        loss_jit = eqx.filter_jit(problem.loss)
+
+        def init(params, inner):
+            full = {**params, **inner}
+            carry = LMCarry(
+                params=full,
+                inner={},
+                lam=jnp.asarray(damping),
+                loss=loss_jit(full),
+                rejects=jnp.asarray(0, jnp.int32),
+                total_rejects=jnp.asarray(0, jnp.int32),
+                steps=jnp.asarray(0, jnp.int32),
+            )
+            return _strong(carry)
+
+        @eqx.filter_jit
+        @eqx.debug.assert_max_traces(max_traces=1)
+        def step(carry: LMCarry) -> LMCarry:
+            x, unravel = ravel_pytree(carry.params)
+            eye = jnp.eye(x.size, dtype=x.dtype)
+
+            def res_fn(xv):
+                return problem.residuals(unravel(xv), adjoint=diffrax.ForwardMode())
+
+            r, jvp = jax.linearize(res_fn, x)
+            J = jax.vmap(jvp, out_axes=1)(eye)
+            JTJ = J.T @ J
+            d = jnp.diag(JTJ)
+            reg = carry.lam * (d + 1e-9 * jnp.max(d) + 1e-300)
+            dx = -jnp.linalg.solve(JTJ + jnp.diag(reg), J.T @ r)
+            x_new = x + dx
+            f_new = jnp.sum(res_fn(x_new) ** 2)
+            ok = jnp.isfinite(f_new) & jnp.all(jnp.isfinite(x_new)) & (f_new <= carry.loss)
+            new = LMCarry(
+                params=unravel(jnp.where(ok, x_new, x)),
+                inner={},
+                lam=jnp.clip(jnp.where(ok, carry.lam * 0.3, carry.lam * 10.0), 1e-12, 1e12),
+                loss=jnp.where(ok, f_new, carry.loss),
+                rejects=jnp.where(ok, 0, carry.rejects + 1),
+                total_rejects=carry.total_rejects + jnp.where(ok, 0, 1),
+                steps=carry.steps + 1,
+            )
+            return _strong(new)
+
+        self.init = init
+        self.step = step

@@ -1,0 +1,197 @@
+"""`jaxrod fit target.npz ...`: fit a rod to an observed path (also `python -m fitting.cli`).
+
+    jaxrod fit TARGET.npz [--scene BASE] [--fit radius,gamma,delta,angle] [--knots K]
+               [--radius-family logspline|constant|exponential|sinusoidal|gaussian]
+               [--modes 1,2,3] [--scheme continuous|prefix] [--amplitude equation|appendix]
+               [--on auto|centerline|tip] [--method varpro|joint] [--starts N]
+               [--adam-steps N] [--lbfgs-steps N] [--polish-steps N] [--lr X]
+               [--max-points N] [--seed N] [--out DIR] [--restart] [--max-steps N]
+               [--no-plots] [--no-progress]
+
+Writes into DIR (default `<target folder>/<target stem>_fit/`, never over the target): `fit.toml`
+(the fitted scene in the data's units; `jaxrod simulate DIR/fit.toml` runs it), `report.json` (loss,
+RMS error, fitted values with standard errors, singular values, what the data cannot determine),
+`loss.png`, `tip.png`, `centerlines.png`, `radius.png`, and `checkpoint.npz` (an interrupted fit
+resumes from it; `--restart` ignores it).
+
+Exit status: 0 success; 1 the fit failed; 2 bad input (a malformed target, a bad option, an
+unknown scene); 4 stopped early by `--max-steps` (resume by running again); 130 interrupted
+(progress saved).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INCOMPLETE = 4
+
+
+def _csv(text: str) -> list[str]:
+    return [x.strip() for x in text.split(",") if x.strip()]
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="jaxrod fit",
+        description="Fit a rod's R(s), gamma/delta (and optionally P, base angle, base, E/rho "
+        "scale) to an observed path in a target .npz (t, tip; optionally s, centerline, length, "
+        "period, weights, base).",
+    )
+    p.add_argument("target", help="target .npz")
+    p.add_argument(
+        "--scene", metavar="BASE", help="base scene (preset or TOML): what is not fitted"
+    )
+    p.add_argument(
+        "--fit",
+        default="radius,gamma,delta,angle",
+        help="what to fit, comma-separated from radius, gamma, delta, P, angle, base, "
+        "stiffness (default radius,gamma,delta,angle)",
+    )
+    p.add_argument("--knots", type=int, default=5, help="log-spline knots K for R(s) (default 5)")
+    p.add_argument(
+        "--radius-family",
+        default="logspline",
+        help="logspline (default) or a named family: constant, exponential, sinusoidal, gaussian",
+    )
+    p.add_argument(
+        "--modes", help="frequency multipliers m, comma-separated (default: the base scene's, or 1)"
+    )
+    p.add_argument("--scheme", choices=("continuous", "prefix"), help="spatial scheme")
+    p.add_argument("--amplitude", choices=("equation", "appendix"), help="amplitude reading")
+    p.add_argument(
+        "--on",
+        choices=("auto", "centerline", "tip"),
+        default="auto",
+        help="loss on centre-lines (default when the target has them) or the tip path",
+    )
+    p.add_argument(
+        "--method",
+        choices=("varpro", "joint"),
+        default="varpro",
+        help="gamma/delta by variable projection (default) or jointly",
+    )
+    p.add_argument("--starts", type=int, default=2, help="number of starts (default 2)")
+    p.add_argument("--adam-steps", type=int, default=60)
+    p.add_argument("--lbfgs-steps", type=int, default=150)
+    p.add_argument(
+        "--polish-steps",
+        type=int,
+        default=30,
+        help="final Levenberg-Marquardt steps on all parameters (default 30)",
+    )
+    p.add_argument(
+        "--inner-steps",
+        type=int,
+        default=10,
+        help="at most N Gauss-Newton steps of the variable projection per evaluation (default 10)",
+    )
+    p.add_argument("--lr", type=float, default=0.03, help="Adam learning rate (default 0.03)")
+    p.add_argument(
+        "--max-points",
+        type=int,
+        default=41,
+        help="centre-line points used in the loss, evenly spread (default 41)",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", metavar="DIR", help="output folder (default next to the target)")
+    p.add_argument("--restart", action="store_true", help="ignore an existing checkpoint")
+    p.add_argument("--max-steps", type=int, help="stop after N steps (resume later)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNGs")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv=None) -> int:
+    """Run `jaxrod fit` with `argv` (without the program name). Returns the exit status."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # the application edge: float64 throughout
+
+    from jaxrod.io import SceneError, read_scene
+
+    from . import _io, _outputs
+    from ._fit import FitError, fit
+    from ._problem import FitConfig, FitConfigError
+    from ._target import TargetError, load_target
+
+    args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+
+    def fail(msg: str, code: int) -> int:
+        print(f"jaxrod fit: error: {msg}", file=sys.stderr)
+        return code
+
+    try:
+        target = load_target(args.target)
+        modes = None
+        if args.modes:
+            try:
+                modes = tuple(float(m) for m in _csv(args.modes))
+            except ValueError as err:
+                raise FitConfigError(f"`--modes` must be numbers, got {args.modes!r}.") from err
+        config = FitConfig(
+            fit=tuple(_csv(args.fit)),
+            radius_family=args.radius_family,
+            knots=args.knots,
+            modes=modes,
+            scheme=args.scheme,
+            amplitude=args.amplitude,
+            on=args.on,
+            method=args.method,
+            starts=args.starts,
+            adam_steps=args.adam_steps,
+            adam_lr=args.lr,
+            lbfgs_steps=args.lbfgs_steps,
+            polish_steps=args.polish_steps,
+            inner_steps=args.inner_steps,
+            max_points=args.max_points,
+            seed=args.seed,
+        )
+        base_spec = read_scene(args.scene) if args.scene else None
+        base_scene = base_spec.build() if base_spec is not None else None
+        out_dir = _io.check_out_dir(args.out or _io.default_out_dir(args.target), args.target)
+    except (TargetError, FitConfigError, SceneError, _io.OutputPathError, ValueError) as err:
+        return fail(str(err), EXIT_BAD_INPUT)
+
+    os.makedirs(out_dir, exist_ok=True)
+    checkpoint = os.path.join(out_dir, "checkpoint.npz")
+    try:
+        res = fit(
+            target,
+            config,
+            base_scene=base_scene,
+            checkpoint=checkpoint,
+            resume=not args.restart,
+            max_steps=args.max_steps,
+            progress=False if args.no_progress else None,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"jaxrod fit: interrupted; progress saved in {checkpoint} (run again to resume)",
+            file=sys.stderr,
+        )
+        return 130
+    except FitError as err:
+        return fail(str(err), EXIT_FAILED)
+    except (FitConfigError, TargetError, ValueError) as err:
+        return fail(str(err), EXIT_BAD_INPUT)
+    if not res.complete:
+        print(f"stopped after --max-steps {args.max_steps}; progress saved in {checkpoint}")
+        return EXIT_INCOMPLETE
+    report = _outputs.write_outputs(res, out_dir, base_spec=base_spec, pictures=not args.no_plots)
+    L = res.problem.length
+    print(
+        f"fit: RMS error {res.rms:.4g} (data units) = {res.rms / L:.3%} of L, "
+        f"{res.seconds:.1f} s, best of {len(res.starts)} start(s)"
+    )
+    for line in report["identifiability"]["statements"]:
+        print(f"  - {line}")
+    print(f"wrote {out_dir}/fit.toml, report.json" + ("" if args.no_plots else ", PNGs"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

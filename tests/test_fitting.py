@@ -1,0 +1,392 @@
+"""Fitting (issue 4): synthetic recovery, identifiability, gradients, compile-once, resume, CLI.
+
+Tolerances come from the noise through the Gauss–Newton standard errors (a recovered value must lie
+within 4 standard errors of the truth, and those errors must be small for the test to mean
+anything), or from the finite-difference truncation error; none from printed output.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+import tomllib
+
+import fitting
+import jaxrod
+from fitting import _outputs, _problem, _report
+from fitting._synthetic import DEMO_LOG_RADIUS, demo_scene, demo_target, synthetic_target
+
+L, PERIOD = fitting._synthetic.DEMO_LENGTH, fitting._synthetic.DEMO_PERIOD
+NOISE = fitting._synthetic.DEMO_NOISE  # per coordinate
+W0 = 2 * math.pi / PERIOD
+E0 = float(_problem.default_base_scene(L, PERIOD, (1.0,)).rod.youngs_modulus)
+TRUE_LOG_R = np.asarray(DEMO_LOG_RADIUS)
+
+
+def truth_scene(youngs=E0, radius=None, b_prime="auto") -> jaxrod.Scene:
+    """A tapered rod in the regime where R(s) matters (sperm number 2.5-5), one mode."""
+    return demo_scene(youngs=youngs, radius=radius, b_prime=b_prime)
+
+
+S = np.linspace(0.0, L, 21)
+T = np.linspace(0.0, PERIOD, 12, endpoint=False)
+CONFIG = fitting.FitConfig(
+    fit=("radius", "gamma", "delta"),
+    knots=3,
+    scheme="continuous",
+    starts=1,
+    adam_steps=15,
+    lbfgs_steps=40,
+    polish_steps=10,
+)
+CLI_FLAGS = [
+    "--fit",
+    "radius,gamma,delta",
+    "--knots",
+    "3",
+    "--scheme",
+    "continuous",
+    "--starts",
+    "1",
+    "--adam-steps",
+    "15",
+    "--lbfgs-steps",
+    "40",
+    "--polish-steps",
+    "10",
+    "--no-progress",
+]
+
+
+@pytest.fixture(scope="module")
+def centerline_fit(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("synthetic")
+    path = folder / "target.npz"
+    np.savez(path, **demo_target(seed=3))  # = synthetic_target(truth_scene(), S, T, noise=NOISE)
+    res = fitting.fit(path, CONFIG, progress=False)
+    out = folder / "out"
+    report = _outputs.write_outputs(res, str(out))
+    truth = _problem.params_from_scene(res.problem, truth_scene())
+    return {"res": res, "report": report, "out": out, "path": path, "truth": truth}
+
+
+def _z_scores(analysis, fitted, truth):
+    keys = sorted(fitted)
+    x = np.concatenate([np.ravel(np.asarray(fitted[k])) for k in keys])
+    xt = np.concatenate([np.ravel(np.asarray(truth[k])) for k in keys])
+    se = np.array(analysis["se"], dtype=float)
+    return (x - xt) / se, se
+
+
+def test_nondimensionalisation_is_exact():
+    """The fit works in L = 1, period 2 pi: the map back is exact, here for the prefix scheme, the
+    appendix amplitude, a density profile, a given stiffness and a fitted stiffness factor, checked
+    against `jaxrod.simulate` in data units. (The continuous scheme with the equation amplitude is
+    checked by the CLI round trip: fit.toml simulated in data units against the fitted model.)"""
+    density = jaxrod.Exponential(1.3, -0.2)
+    for scheme, amplitude, stiffness in [
+        ("prefix", "appendix", jaxrod.Exponential(E0 * 0.02, -1.1))
+    ]:
+        base = truth_scene()
+        rod = jaxrod.Rod(L, base.rod.radius, density, E0, stiffness=stiffness)
+        # the appendix reads theta = -(P^2 rho/m^2) b'': a factor (P^2 rho)^2 ~ W0^4 larger
+        f = 1.0 if amplitude == "equation" else W0**-4
+        mode = base.drive.modes[0]
+        drive = jaxrod.Drive(W0, [jaxrod.Mode(1.0, mode.gamma * f, mode.delta * f)])
+        base = jaxrod.Scene(
+            rod,
+            drive,
+            base=(0.3, -0.2),
+            settings=jaxrod.Settings(scheme=scheme, amplitude=amplitude),
+        )
+        prob = _problem.Problem(
+            base_scene=base,
+            s_nd=tuple(map(float, S / L)),
+            t_nd=tuple(map(float, T * W0)),
+            data=jnp.zeros((12, 21, 2)),
+            weights=jnp.ones((12, 21)) / 252,
+            base_nd=jnp.asarray([0.3, -0.2]) / L,
+            precond=jnp.ones((1, 4)),
+            fixed_gamma=jnp.zeros((1, 4)),
+            fixed_delta=jnp.zeros((1, 4)),
+            family_fixed=None,
+            length=L,
+            period=PERIOD,
+            P0=1.0,
+            modes=(1.0,),
+            fit=("gamma", "delta", "stiffness"),
+            radius_family="logspline",
+            knots=3,
+            scheme=scheme,
+            amplitude=amplitude,
+            on="centerline",
+            quad_panels=8,
+        )
+        params = _problem.params_from_scene(prob, base)
+        params["stiffness"] = jnp.asarray(0.3)
+        data_scene = prob.scene_data(params)
+        want = jaxrod.simulate(data_scene, s=S, t=T, outputs=("r",)).r
+        got = prob.predict_nd(params) * L
+        # both sides are the core's own solves at rtol 1e-11 and resolved quadrature
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=0, atol=1e-9 * L)
+
+
+def test_synthetic_recovery_from_centerlines(centerline_fit):
+    res, report = centerline_fit["res"], centerline_fit["report"]
+    prob, truth = res.problem, centerline_fit["truth"]
+    # the least-squares optimum is at least as good as the truth (which is a feasible point)
+    truth_loss = float(prob.loss(truth))
+    assert res.loss <= truth_loss * (1 + 1e-6)
+    analysis = _report.analyse(prob, res.params)
+    z, se = _z_scores(analysis, res.params, truth)
+    names = analysis["names"]
+    radius = [i for i, n in enumerate(names) if n.startswith("log_radius")]
+    # R(s) matters here: every knot is determined to better than 10 % ...
+    assert np.all(se[radius] < 0.1), se[radius]
+    # ... and recovered within 4 standard errors; so is every gamma/delta
+    assert np.all(np.abs(z) < 4.0), dict(zip(names, np.round(z, 2), strict=True))
+    # the residual matches the injected noise (n ~ 500 residuals: relative s.d. of sigma-hat ~3 %)
+    noise_hat = report["noise_estimate"]["per_coordinate_data_units"]
+    assert abs(noise_hat / NOISE - 1) < 0.2
+    assert report["identifiability"]["regime"]["regime"] == "R(s) matters"
+    assert report["identifiability"]["undetermined_count"] == 0
+    assert any("R(s) is determined" in s for s in report["identifiability"]["statements"])
+
+
+def test_jitted_steps_compile_once(centerline_fit):
+    res = centerline_fit["res"]
+    phases = {p for st in res.starts for p, _ in st["history"]}
+    assert phases == {"adam", "lbfgs", "gauss-newton"}
+    assert set(res.traces.values()) == {1}, res.traces
+    # more starts reuse the same compiled steps (and assert_max_traces would raise otherwise)
+    more = fitting.fit(
+        centerline_fit["path"],
+        fitting.FitConfig(
+            **{
+                **CONFIG.as_dict(),
+                "starts": 3,
+                "adam_steps": 2,
+                "lbfgs_steps": 2,
+                "polish_steps": 1,
+            }
+        ),
+        progress=False,
+    )
+    assert len(more.starts) == 3 and set(more.traces.values()) == {1}, more.traces
+
+
+def test_loss_gradient_against_finite_differences(centerline_fit):
+    res = centerline_fit["res"]
+    prob = res.problem
+    h = 1e-5
+    # central differences: truncation O(h^2 |f'''|) plus rounding eps |f| / h, both far below the
+    # tolerances used here
+
+    # joint loss (method="joint"): all parameters, away from the optimum
+    params = {k: v + 0.01 for k, v in res.params.items()}
+    x, unravel = jax.flatten_util.ravel_pytree(params)
+    value_and_grad = jax.jit(jax.value_and_grad(lambda v: prob.loss(unravel(v))))
+    _, grad = value_and_grad(x)
+    fd = np.array(
+        [
+            (value_and_grad(x.at[i].add(h))[0] - value_and_grad(x.at[i].add(-h))[0]) / (2 * h)
+            for i in range(x.size)
+        ]
+    )
+    np.testing.assert_allclose(np.asarray(grad), fd, rtol=0, atol=1e-6 * np.abs(grad).max())
+
+    # variable projection (the default): the envelope gradient of min_u loss(p, u), from the very
+    # function the fit compiled; its inner solve converges, so this is the projected loss's
+    # derivative
+    outer, inner = prob.split(res.params, "varpro")
+    outer = {k: v + 0.01 for k, v in outer.items()}
+    xo, unravel_o = jax.flatten_util.ravel_pytree(outer)
+
+    def projected(v):
+        (value, _), g = res.value_and_grad(unravel_o(v), inner)
+        return float(value), np.asarray(jax.flatten_util.ravel_pytree(g)[0])
+
+    _, g = projected(xo)
+    fd = np.array(
+        [
+            (projected(xo.at[i].add(h))[0] - projected(xo.at[i].add(-h))[0]) / (2 * h)
+            for i in range(xo.size)
+        ]
+    )
+    np.testing.assert_allclose(g, fd, rtol=0, atol=1e-5 * np.abs(g).max())
+
+
+def test_resume_matches_an_uninterrupted_fit(centerline_fit, tmp_path):
+    path = centerline_fit["path"]
+    config = fitting.FitConfig(
+        **{
+            **CONFIG.as_dict(),
+            "starts": 2,
+            "adam_steps": 6,
+            "lbfgs_steps": 5,
+            "polish_steps": 2,
+            "patience": 100,
+        }
+    )
+    ck = tmp_path / "checkpoint.npz"
+    # interrupted twice: inside the first start's L-BFGS phase, then inside the second start
+    part = fitting.fit(path, config, checkpoint=ck, max_steps=9, checkpoint_every=4, progress=False)
+    assert not part.complete and ck.exists()
+    part = fitting.fit(path, config, checkpoint=ck, max_steps=8, checkpoint_every=4, progress=False)
+    assert not part.complete and len(part.starts) == 1
+    with pytest.raises(fitting.FitError):  # a checkpoint of another problem is refused
+        fitting.fit(
+            path,
+            fitting.FitConfig(**{**config.as_dict(), "seed": 5}),
+            checkpoint=ck,
+            progress=False,
+        )
+    resumed = fitting.fit(path, config, checkpoint=ck, progress=False)
+    whole = fitting.fit(path, config, progress=False)
+    assert resumed.complete and resumed.info["resumed_from_step"] == 17
+    for k in whole.params:
+        np.testing.assert_allclose(
+            np.asarray(resumed.params[k]), np.asarray(whole.params[k]), rtol=1e-12, atol=1e-14
+        )
+    assert [len(s["history"]) for s in resumed.starts] == [len(s["history"]) for s in whole.starts]
+
+
+def test_nan_steps_are_rejected(centerline_fit):
+    """A step whose loss is not finite is rejected (nothing applied); the next proposal shrinks.
+
+    The fit's own compiled Adam step, away from the optimum (so that Adam's first step is lr in
+    every coordinate), from a carry whose step scale is 1e6: the proposal moves log R by ~3e4, the
+    rod's solutions overflow, and the step must be refused until it is small."""
+    res = centerline_fit["res"]
+    stepper = res.steppers[0]
+    outer, inner = res.problem.split(res.params, res.config.method)
+    outer = {k: v + 0.1 for k, v in outer.items()}
+    carry = stepper.init(outer, inner)
+    carry = eqx.tree_at(lambda c: c.scale, carry, jnp.asarray(1e6, dtype=carry.scale.dtype))
+    history = []
+    for _ in range(20):
+        new = stepper.step(carry)
+        history.append((int(new.rejects), float(new.loss)))
+        if int(new.rejects) > 0:  # rejected: nothing applied
+            assert float(new.loss) == float(carry.loss)
+            for k in carry.params:
+                np.testing.assert_array_equal(
+                    np.asarray(new.params[k]), np.asarray(carry.params[k])
+                )
+            assert float(new.scale) == 0.25 * float(carry.scale)
+        carry = new
+        if int(new.rejects) == 0:
+            break
+    assert history[0][0] == 1, history  # the first, huge step is rejected
+    assert history[-1][0] == 0 and np.isfinite(history[-1][1]), history  # a shrunk one is taken
+    assert len(history) > 2  # it took several shrinks, each refused without effect
+    assert eqx.debug.get_num_traces(stepper.step) == 1
+
+
+def test_cli_end_to_end_and_round_trip(centerline_fit, tmp_path):
+    from fitting import cli
+
+    out = tmp_path / "cli_out"
+    code = cli.main([str(centerline_fit["path"]), *CLI_FLAGS, "--out", str(out)])
+    assert code == 0
+    for name in ("fit.toml", "report.json", "loss.png", "tip.png", "centerlines.png", "radius.png"):
+        assert (out / name).stat().st_size > 0, name
+    import matplotlib.image
+
+    img = matplotlib.image.imread(out / "radius.png")
+    assert img.ndim == 3 and img.shape[0] > 100 and img.std() > 0.01  # a picture, not blank
+    report = json.loads((out / "report.json").read_text())
+    assert report["format"] == "jaxrod-fit-report/1"
+    for key in ("loss", "rms", "fitted", "identifiability", "optimisation", "validity"):
+        assert key in report
+    assert report["identifiability"]["singular_values"]
+    # `jaxrod simulate fit.toml` (what load_scene + simulate do) reproduces the fitted model
+    scene = jaxrod.load_scene(out / "fit.toml")
+    sim = jaxrod.simulate(scene)
+    data = tomllib.loads((out / "fit.toml").read_text())
+    assert data["solve"]["frames"] == len(T) and data["solve"]["points"] == len(S) - 1
+    target = fitting.load_target(centerline_fit["path"])
+    assert sim.r.shape == target.centerline.shape
+    rms = float(np.sqrt(np.mean(np.sum((np.asarray(sim.r) - target.centerline) ** 2, -1))))
+    assert abs(rms - report["rms"]["all_points_data_units"]) < 1e-9 * L
+    assert report["fit_toml"]["round_trip_max_error_data_units"] < 1e-9 * L
+    # the input is never overwritten, and a bad target is a named error with exit status 2
+    assert cli.main([str(centerline_fit["path"]), "--out", str(centerline_fit["path"])]) == 2
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, t=np.array([0.0, 1.0, 0.5]), tip=np.zeros((3, 2)))
+    assert cli.main([str(bad), "--no-progress"]) == 2
+
+
+def test_tip_only_recovery_where_identifiable(tmp_path):
+    """From the tip path alone, gamma/delta are not identifiable (4 per cos/sin, 2 numbers per
+    frequency in the linearised tip); with them known, an exponential R(s) is. Also: any optax
+    GradientTransformation is accepted (here plain Adam, then L-BFGS, no polish)."""
+    true_radius = jaxrod.Exponential(0.5, -0.35)
+    truth = truth_scene(radius=true_radius)
+    data = synthetic_target(
+        truth, S, T, noise=4 * NOISE, seed=4, period=PERIOD, centerline=False, scheme="prefix"
+    )
+    base = truth_scene(radius=jaxrod.Exponential(0.4, -0.1))  # the start: another taper
+    config = fitting.FitConfig(
+        fit=("radius", "angle"),
+        radius_family="exponential",
+        on="tip",
+        scheme="prefix",
+        starts=1,
+        polish_steps=0,
+    )
+    res = fitting.fit(
+        fitting.validate_target(data),
+        config,
+        base_scene=base,
+        optimizers=(optax.adam(0.02), optax.lbfgs()),
+        phase_steps=(20, 40),
+        progress=False,
+    )
+    truth_p = _problem.params_from_scene(res.problem, truth)
+    truth_p["angle"] = jnp.asarray(0.0)
+    assert res.loss <= float(res.problem.loss(truth_p)) * (1 + 1e-6)
+    analysis = _report.analyse(res.problem, res.params)
+    z, se = _z_scores(analysis, res.params, truth_p)
+    assert np.all(se < 0.05) and np.all(np.abs(z) < 4.0), (z, se)
+
+
+def test_very_stiff_rod_is_flagged(tmp_path):
+    """At high stiffness R(s) barely matters (seed NOTES item 5): its scale cannot be determined,
+    and the report must say so rather than invent a value."""
+    stiff = truth_scene(youngs=E0 * 1e8)
+    data = synthetic_target(stiff, S, T, noise=NOISE, seed=5, period=PERIOD)
+    target = fitting.validate_target(data)
+    config = fitting.FitConfig(fit=("radius", "gamma", "delta"), knots=3, scheme="continuous")
+    prob, params0, _ = fitting.build_problem(target, config, base_scene=stiff)
+    truth = _problem.params_from_scene(prob, stiff)
+    analysis = _report.analyse(prob, truth)
+    assert analysis["regime"]["regime"] == "very stiff"
+    assert analysis["regime"]["modes"][0]["sperm_number_max"] < 1
+    res = fitting.FitResult(
+        problem=prob,
+        params=truth,
+        loss=float(prob.loss(truth)),
+        rms=0.0,
+        starts=[],
+        info={},
+        seconds=0.0,
+        complete=True,
+        target=target,
+        config=config,
+        traces={},
+    )
+    statements = _outputs.identifiability_statements(res, analysis)
+    text = " ".join(statements)
+    assert "very stiff" in text and "radius scale" in text and "not determined" in text
+    # why: multiplying R by e everywhere moves the rod by far less than the noise (RMS, units of L)
+    names = analysis["names"]
+    shift = np.array([1.0 if n.startswith("log_radius") else 0.0 for n in names])
+    assert np.linalg.norm(analysis["J"] @ shift) < 0.1 * NOISE / L
