@@ -288,6 +288,11 @@ def _output_coefficients(scene, s, phi_out, index, y0, omega_modes, m_modes, amp
     return theta_o, kappa_o
 
 
+def _solver_options(opts):
+    """The diffrax settings of a `simulate` call."""
+    return {k: opts[k] for k in ("solver", "rtol", "atol", "max_steps", "adjoint")}
+
+
 def _continuous(scene, s, t, opts, grid):
     rod, drive = scene.rod, scene.drive
     dtype = s.dtype
@@ -313,11 +318,7 @@ def _continuous(scene, s, t, opts, grid):
         rod,
         omega,
         save,
-        solver=opts["solver"],
-        rtol=opts["rtol"],
-        atol=opts["atol"],
-        max_steps=opts["max_steps"],
-        adjoint=opts["adjoint"],
+        **_solver_options(opts),
     )
     phi_out, phi_end = phi[:n_out], phi[-1]
     y0, cond = _initial_states(scene, phi_end, index)  # (n_modes, 2, 4)
@@ -428,11 +429,7 @@ def _prefix(scene, s, t, opts, grid):
             c3,
             pts,
             unit,
-            solver=opts["solver"],
-            rtol=opts["rtol"],
-            atol=opts["atol"],
-            max_steps=opts["max_steps"],
-            adjoint=opts["adjoint"],
+            **_solver_options(opts),
         )
     phi_end = phi[:, -1]
     y0, cond = _initial_states(scene, phi_end, index, pts)  # (Np, n_modes, 2, 4)
@@ -516,8 +513,7 @@ def _simulate_core(scene, s, t, grid, opts):
 
 @eqx.filter_jit
 def _squarings_jit(scene, s):
-    uniq, _ = _mode_table(scene)
-    omega = jnp.asarray(uniq, s.dtype) * scene.drive.P
+    _, _, omega, _ = _mode_arrays(scene, s.dtype)
     pts = jnp.concatenate([s, scene.rod.length.astype(s.dtype)[None]])
     c0, c2, c3 = _ode.frozen_operator(scene.rod, omega, pts)
     return _ode.squarings_needed(c0, c2, c3, pts, scene.rod.length.astype(s.dtype))
@@ -840,10 +836,7 @@ def theta_basis(scene: Scene, *, s=None, scheme: str | None = None, amplitude: s
 def _theta_basis(scene, s, scheme, amplitude):
     rod, drive = scene.rod, scene.drive
     dtype = s.dtype
-    uniq, index = _mode_table(scene)
-    m_modes = jnp.asarray([mode.m for mode in drive.modes], dtype)
-    omega = jnp.asarray(uniq, dtype) * drive.P
-    omega_modes = m_modes * drive.P
+    index, m_modes, omega, omega_modes = _mode_arrays(scene, dtype)
     rho = jax.vmap(rod.density)(s)
     if scheme == "continuous":
         phi, _, _ = _ode.continuous_fundamental(
