@@ -5,7 +5,7 @@
    where the prefix scheme is valid; on the consistent-B' appendix rod it is flagged invalid)
 3. >= 1000x faster than the seed's A.1 algorithm at equal or better error
 4. reverse-mode gradient of a tip-path loss <= 5x the forward time
-5. ``python -m jaxrod.cli simulate PRESET`` <= 5 s from a cold start with JAX's persistent cache
+5. ``python -m jaxrod_cli simulate PRESET`` <= 5 s from a cold start with JAX's persistent cache
 
 1-3 are read from benchmarks/results/work_precision.json (run work_precision.py first); 4-5 are
 measured here. Writes benchmarks/results/targets.md::
@@ -203,7 +203,7 @@ def gradient_target(name="appendix", scheme="continuous", repeats=7):
 
 
 def cli_target(preset="appendix", runs=3):
-    """Wall time of `python -m jaxrod.cli simulate PRESET` in fresh processes sharing one persistent
+    """Wall time of `python -m jaxrod_cli simulate PRESET` in fresh processes sharing one persistent
     compilation cache: run 1 fills it (cold), later runs read it."""
     root = pathlib.Path(__file__).resolve().parents[1]
     cache = tempfile.mkdtemp(prefix="jaxrod_cc_")
@@ -215,7 +215,7 @@ def cli_target(preset="appendix", runs=3):
         PYTHONPATH=str(root) + os.pathsep + env.get("PYTHONPATH", ""),
     )
     out = []
-    cmd = [sys.executable, "-m", "jaxrod.cli", "simulate", preset]
+    cmd = [sys.executable, "-m", "jaxrod_cli", "simulate", preset]
     for i in range(runs):
         t0 = time.perf_counter()
         p = subprocess.run(cmd, env=env, cwd=root, capture_output=True, text=True, timeout=300)

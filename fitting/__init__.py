@@ -3,15 +3,14 @@
 from ._fit import FitError as FitError
 from ._fit import FitResult as FitResult
 from ._fit import fit as fit
-from ._init import build_problem as build_problem
-from ._init import estimate_period as estimate_period
-from ._outputs import write_outputs as write_outputs
+from ._initial import build_problem as build_problem
+from ._initial import estimate_period as estimate_period
 from ._problem import FIT_NAMES as FIT_NAMES
 from ._problem import FitConfig as FitConfig
 from ._problem import FitConfigError as FitConfigError
 from ._problem import Problem as Problem
 from ._problem import params_from_scene as params_from_scene
-from ._report import analyse as analyse
+from ._report import write_outputs as write_outputs
 from ._synthetic import synthetic_target as synthetic_target
 from ._target import MissingKeyError as MissingKeyError
 from ._target import NonFiniteError as NonFiniteError
@@ -24,3 +23,4 @@ from ._target import TargetValueError as TargetValueError
 from ._target import TooFewPointsError as TooFewPointsError
 from ._target import load_target as load_target
 from ._target import validate_target as validate_target
+from ._uncertainty import analyse as analyse

@@ -19,10 +19,10 @@ from tqdm.auto import tqdm
 
 import jaxrod
 
-from . import _init, _problem
+from . import _initial, _problem
 from ._io import atomic_write_bytes
+from ._optimisers import Carry, GaussNewtonPolish, Stepper, default_adam, default_lbfgs
 from ._problem import FitConfig, Problem
-from ._solve import Carry, GaussNewtonPolish, Stepper, default_adam, default_lbfgs
 from ._target import Target, load_target
 
 _CACHE: dict = {}  # build key -> (problem, params0, info, steppers, polish, optimizers)
@@ -123,7 +123,7 @@ def _perturbed_start(problem: Problem, params0: dict, target: Target, k: int, se
     if "base" in p:
         p["base"] = p["base"] + rng.normal(0, 0.01, 2)
     p = {key: jnp.asarray(v) for key, v in p.items()}
-    return _init.initial_linear(problem, p, target)
+    return _initial.initial_linear(problem, p, target)
 
 
 def fit(
@@ -209,7 +209,7 @@ def fit(
     )
     cached = _CACHE.get(cache_key)
     if cached is None:
-        problem, params0, info = _init.build_problem(target, config, base_scene)
+        problem, params0, info = _initial.build_problem(target, config, base_scene)
         steppers, shared = [], None
         for opt in optimizers:
             steppers.append(Stepper(problem, config.method, opt, config.inner_steps, shared))

@@ -1,38 +1,18 @@
-"""Atomic file writes, and output paths that never overwrite the input."""
+"""The fit's output folder: next to the target by default, never over it."""
 
 from __future__ import annotations
 
 import os
-import tempfile
 
+from jaxrod.io import OutputPathError, atomic_write_bytes, atomic_write_text
 
-class OutputPathError(ValueError):
-    """An output location that would overwrite the target (or is otherwise unusable)."""
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write `data` to `path` atomically: a temporary file in the same folder, then `os.replace`.
-
-    A reader (or an interrupted fit) sees either the old file or the complete new one.
-    """
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
+__all__ = [
+    "OutputPathError",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "check_out_dir",
+    "default_out_dir",
+]
 
 
 def default_out_dir(target_path: str | os.PathLike) -> str:

@@ -1,178 +1,614 @@
-r"""Uncertainty and identifiability at the optimum: Gauss–Newton standard errors and what the data
-cannot determine.
-
-With residuals $\text{res}_i = \sqrt{w_i}\,(r_i(p) - r_i^*)$ ($\sum w_i = 1$) and noise of variance
-$\sigma^2/w_i$ per coordinate, $\text{Cov}(p) \approx \hat s^2 (J^TJ)^{-1}$, $\hat s^2 =
-\text{loss}/(n - p)$, with $J = \partial\,\text{res}/\partial p$ at the optimum. All parameters are
-in natural O(1) units (log R, log scales, radians, $u$ in radians of $\theta$, base in units of L),
-so the SVD $J = U S V^T$ is meaningful: a direction $v_i$ moves the rod by $S_i$ (weighted RMS,
-units of L) per unit step, and its standard error is $\hat s / S_i$. A direction is *undetermined*
-when that error exceeds 1 (a factor e in R, a radian, a rod length), *poorly determined* above 0.1.
-So that noise-free synthetic data cannot hide a structural degeneracy, the noise is floored at
-$10^{-6}L$."""
+"""The report data of a fit and what it writes: `fit.toml` (runs in `jaxrod simulate` as is),
+`report.json` and the pictures (`fitting._plots`)."""
 
 from __future__ import annotations
 
+import json
 import math
+import os
 
-import diffrax
 import jax
-import jax.numpy as jnp
 import numpy as np
-from jax.flatten_util import ravel_pytree
+
+import jaxrod
 
 from . import _problem as P
+from . import _uncertainty
+from ._fit import FitResult
+from ._io import atomic_write_bytes, atomic_write_text
 
-UNDETERMINED = 1.0
-POORLY = 0.1
-NOISE_FLOOR = 1e-6  # units of L, per coordinate
-
-
-def jacobian(problem: P.Problem, params: dict):
-    """(J, names, x): the Jacobian of the residuals w.r.t. every fitted scalar, in natural units."""
-    keys = [k for k in P.FIT_NAMES if k in params]
-    sub = {k: params[k] for k in keys}
-    x, unravel = ravel_pytree(sub)
-
-    def res(xv):
-        return problem.residuals(unravel(xv), adjoint=diffrax.ForwardMode())
-
-    J = jax.jit(jax.jacfwd(res))(x)
-    names_by_key = P.parameter_names(problem)
-    # ravel_pytree orders dict keys sorted
-    names = [n for k in sorted(sub) for n in names_by_key[k]]
-    return np.asarray(J), names, np.asarray(x), sorted(sub)
+REPORT_FORMAT = "jaxrod-fit-report/1"
 
 
-def _stiffness_regime(problem: P.Problem, params: dict) -> dict:
-    """Sperm number Sp(s) = (omega^2 rho / B)^(1/4) (L = 1) per mode, and eta = c2^2/c0."""
-    scene = problem.scene_nd(params)
-    rod = scene.rod
-    s = jnp.linspace(0.0, 1.0, 65)
-    B = np.asarray(jax.vmap(rod.bending_stiffness)(s))
-    inertia = np.asarray(jax.vmap(rod.moment_of_inertia)(s))
-    rho = np.asarray(jax.vmap(rod.density)(s))
-    P_nd = float(scene.drive.P)
-    out, sps = [], []
-    for m in problem.modes:
-        w2 = (m * P_nd) ** 2
-        c0 = w2 * rho / B
-        c2 = inertia * c0
-        sp = c0**0.25
-        sps.append(sp)
+# --------------------------------------------------------------------------------------------------
+# Values in data units, with standard errors
+# --------------------------------------------------------------------------------------------------
+
+
+def _se_map(analysis: dict) -> dict:
+    return dict(zip(analysis["names"], analysis["se"], strict=True))
+
+
+def _status(se: float | None) -> str:
+    if se is None or se > _uncertainty.UNDETERMINED:
+        return "undetermined"
+    return "poorly determined" if se > _uncertainty.POORLY else "determined"
+
+
+def fitted_values(res: FitResult, analysis: dict) -> dict:
+    """Every fitted value in the data's units, with its standard error and status."""
+    problem, params = res.problem, res.params
+    L, w0 = problem.length, 2 * math.pi / problem.period
+    names = P.parameter_names(problem)
+    se = _se_map(analysis)
+    out: dict = {}
+    if "radius" in params:
+        p = np.asarray(params["radius"])
+        if problem.radius_family == "logspline":
+            knots = np.linspace(0.0, L, problem.knots)
+            entries = []
+            for i, name in enumerate(names["radius"]):
+                e = se[name]
+                entries.append(
+                    {
+                        "s": float(knots[i]),
+                        "R": float(math.exp(p[i])),
+                        "log_R": float(p[i]),
+                        "se_log_R": e,
+                        "relative_se_R": e,
+                        "status": _status(e),
+                    }
+                )
+            out["radius"] = {"family": "logspline", "length": L, "knots": entries}
+        else:
+            cls, fields = P.FAMILIES[problem.radius_family]
+            prof = problem.radius_data(params)
+            entries = {}
+            for i, (field, kind) in enumerate(fields):
+                value = float(getattr(prof, field))
+                e = se[names["radius"][i]]
+                deriv = {
+                    "log": value,
+                    "linear": 1.0,
+                    "length": L,
+                    "log_length": value,
+                    "per_length": 1.0 / L,
+                }[kind]
+                entries[field] = {
+                    "value": value,
+                    "se": None if e is None else abs(deriv) * e,
+                    "status": _status(e),
+                }
+            out["radius"] = {"family": problem.radius_family, "parameters": entries}
+    j = np.arange(4)
+    power = j if problem.amplitude == "equation" else j - 4
+    conv = L ** (-power)
+    for key in P.LINEAR_NAMES:
+        if key in params:
+            u = np.asarray(params[key])
+            c = np.asarray(problem.precond)
+            modes = []
+            for i, m in enumerate(problem.modes):
+                vals = u[i] * c[i] * conv
+                ses = [se[f"{key}[m={m:g}][{jj}]"] for jj in range(4)]
+                modes.append(
+                    {
+                        "m": m,
+                        "value": [float(v) for v in vals],
+                        "se": [
+                            None if e is None else float(abs(c[i, jj] * conv[jj]) * e)
+                            for jj, e in enumerate(ses)
+                        ],
+                        "status": [_status(e) for e in ses],
+                    }
+                )
+            out[key] = modes
+    if "P" in params:
+        Pd = float(problem.P_nd(params)) * w0
+        e = se["log_P_factor"]
+        out["P"] = {"value": Pd, "se": None if e is None else Pd * e, "status": _status(e)}
+    if "stiffness" in params:
+        k = float(problem.stiffness_factor(params))
+        e = se["log_stiffness_scale"]
+        E = float(problem.base_scene.rod.youngs_modulus) * k
+        out["stiffness"] = {
+            "factor_on_E_over_rho": k,
+            "se_factor": None if e is None else k * e,
+            "youngs_modulus": E,
+            "density_kept": "the base scene's (only E/rho is identifiable)",
+            "status": _status(e),
+        }
+    if "angle" in params:
+        e = se["base_angle"]
+        out["base_angle"] = {
+            "value": float(params["angle"]),
+            "se": e,
+            "status": _status(e),
+            "units": "rad",
+        }
+    if "base" in params:
+        b = np.asarray(problem.base_position_nd(params)) * L
+        ex, ey = se["base_x/L"], se["base_y/L"]
+        out["base"] = {
+            "value": [float(b[0]), float(b[1])],
+            "se": [None if e is None else e * L for e in (ex, ey)],
+        }
+    return out
+
+
+def identifiability_statements(res: FitResult, analysis: dict) -> list[str]:
+    """Plain-language findings: structural combinations, the stiffness regime, and what the data
+    do not determine."""
+    problem, params = res.problem, res.params
+    regime = analysis["regime"]
+    se = _se_map(analysis)
+    out = [
+        "E and rho enter the model only as E/rho: with B = E I, (4.4) divided by I reads "
+        "(E/(m^2 P^2 rho)) (b'''' + (I'/I) b''') + b'' - b/I = 0, and rho's factor in "
+        "theta = -b''/(m^2 P^2 rho) is absorbed by gamma/delta. E and rho are never fitted "
+        "separately; `stiffness` is a factor on E/rho, and rho stays at the base scene's value.",
+        "The radius scale c (R -> cR) multiplies I by c^4: it enters c0 = m^2P^2rho/(E I) but not "
+        "c2 = m^2P^2rho/E nor c3 = B'/B = 4R'/R, so it is separable from E/rho only through the "
+        f"I b'' term, whose weight here is eta = c2^2/c0 = I m^2P^2rho/E <= {regime['eta_max']:.3g}"
+        + (
+            " (small: in effect only the combination c^4 E/rho is determined)."
+            if regime["eta_max"] < 0.05
+            else "."
+        ),
+        "Stiffness regime: " + regime["text"],
+    ]
+    if "radius" in params:
+        rnames = P.parameter_names(problem)["radius"]
+        idx = [analysis["names"].index(n) for n in rnames]
+        ses = [se[n] for n in rnames]
+        if problem.radius_family == "logspline":
+            K = len(idx)
+            ones = np.zeros(len(analysis["names"]))
+            ones[idx] = 1.0 / K
+            cov = analysis["cov"]
+            scale_se = float(np.sqrt(max(ones @ cov @ ones, 0.0)))
+            if any(e is None for e in ses):
+                scale_se = None
+            knots = np.linspace(0.0, problem.length, K)
+            bad = [
+                f"{knots[i]:.3g}"
+                for i, e in enumerate(ses)
+                if e is None or e > _uncertainty.UNDETERMINED
+            ]
+            poor = [
+                f"{knots[i]:.3g}"
+                for i, e in enumerate(ses)
+                if e is not None and _uncertainty.POORLY < e <= _uncertainty.UNDETERMINED
+            ]
+            worst = max((e for e in ses if e is not None), default=None)
+            if not bad and not poor:
+                out.append(
+                    f"R(s) is determined by the data: log R within +-{worst:.2g} (1 s.e.) at every "
+                    "knot."
+                )
+            elif len(bad) == K:
+                out.append(
+                    "R(s) is NOT determined by these data (every knot's standard error in log R "
+                    "exceeds 1): the fitted R(s) is wherever the optimiser stopped and means "
+                    "nothing; it is written to fit.toml only so that the scene runs."
+                )
+            else:
+                if bad:
+                    out.append(
+                        "R(s) is not determined near s = "
+                        + ", ".join(bad)
+                        + " (standard error of log R > 1 there)."
+                    )
+                if poor:
+                    out.append(
+                        "R(s) is poorly determined near s = "
+                        + ", ".join(poor)
+                        + " (standard error of log R between 0.1 and 1)."
+                    )
+            if scale_se is None or scale_se > _uncertainty.UNDETERMINED:
+                out.append(
+                    "The overall radius scale (a uniform shift of log R) is not determined"
+                    + ("" if scale_se is None else f" (s.e. {scale_se:.3g})")
+                    + (
+                        ": only R's shape (relative profile) is."
+                        if bad == [] and poor == []
+                        else "."
+                    )
+                )
+        else:
+            for name, e in zip(rnames, ses, strict=True):
+                if e is None or e > _uncertainty.UNDETERMINED:
+                    out.append(f"Radius parameter {name} is not determined by these data.")
+    for d in analysis["undetermined"]:
         out.append(
+            "Undetermined direction (moves the rod by "
+            f"{d['singular_value']:.3g} L RMS per unit step; s.e. "
+            f"{'inf' if d['standard_error'] is None else format(d['standard_error'], '.3g')}): "
+            + d["direction"]
+        )
+    if problem.on == "tip":
+        out.append(
+            "Only the tip path was fitted: the centre-line between base and tip is not observed."
+        )
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# The fitted scene as TOML
+# --------------------------------------------------------------------------------------------------
+
+
+def _profile_spec(profile, L: float):
+    """A jaxrod profile as a scene-file value (number or family table), in data units."""
+    if isinstance(profile, jaxrod.Constant):
+        return float(profile.value)
+    if isinstance(profile, P.Warp):
+        raise ValueError("internal: a warped profile cannot be written")
+    for family, cls in (
+        ("exponential", jaxrod.Exponential),
+        ("sinusoidal", jaxrod.Sinusoidal),
+        ("gaussian", jaxrod.Gaussian),
+        ("polynomial", jaxrod.Polynomial),
+        ("logspline", jaxrod.LogSpline),
+    ):
+        if isinstance(profile, cls):
+            out = {"family": family}
+            for f in P._family_fields(cls):
+                v = np.asarray(getattr(profile, f))
+                out[f] = [float(x) for x in v] if v.ndim else float(v)
+            return out
+    return None
+
+
+def _scale_spec(spec, k: float):
+    """A profile spec multiplied by k (for a fitted stiffness factor on a given B(s) or B')."""
+    if spec is None or k == 1.0:
+        return spec
+    if isinstance(spec, (int, float)):
+        return float(spec) * k
+    if isinstance(spec, str):
+        return f"({spec})*{k!r}"
+    spec = dict(spec)
+    fam = spec["family"]
+    lin = {
+        "constant": ["value"],
+        "exponential": ["scale", "offset"],
+        "sinusoidal": ["amplitude"],
+        "gaussian": ["amplitude", "slope", "offset"],
+        "polynomial": ["coeffs"],
+    }
+    if fam == "logspline":
+        spec["log_values"] = [v + math.log(k) for v in spec["log_values"]]
+    else:
+        for f in lin[fam]:
+            if f in spec:
+                v = spec[f]
+                spec[f] = [x * k for x in v] if isinstance(v, list) else v * k
+    return spec
+
+
+def _solve_sampling(target) -> dict:
+    t = target.t
+    frames = int(t.shape[0])
+    out = {"frames": frames, "t_end": float(t[-1])}
+    uniform_t = abs(t[0]) < 1e-12 * max(1.0, abs(t[-1])) and np.allclose(
+        t, np.linspace(0.0, t[-1], frames), rtol=0, atol=1e-9 * abs(t[-1])
+    )
+    if target.s is not None:
+        n = target.s.shape[0]
+        L = target.length or target.s[-1]
+        uniform_s = np.allclose(target.s, np.linspace(0.0, L, n), rtol=0, atol=1e-9 * L)
+        out["points"] = n - 1 if uniform_s else max(n - 1, 100)
+    else:
+        uniform_s = True
+        out["points"] = 100
+    out["_exact"] = bool(uniform_t and uniform_s)
+    return out
+
+
+def base_angle_supported() -> bool:
+    """Whether the scene loader accepts `[solve] base_angle` (see notes/requests_issue4.md)."""
+    from jaxrod.io import _scenes
+
+    return "base_angle" in _scenes._SECTIONS.get("solve", ())
+
+
+def scene_toml(res: FitResult, base_spec=None, statements: list[str] | None = None) -> str:
+    """fit.toml: the fitted scene in data units. `base_spec`: the base scene's `SceneSpec`."""
+    from jaxrod.io import dump_toml, scene_from_dict
+
+    problem, params = res.problem, res.params
+    L = problem.length
+    scene = problem.scene_data(params)
+    k = float(problem.stiffness_factor(params))
+    if base_spec is not None:
+        data = json.loads(json.dumps(base_spec.data))
+        data.pop("compare", None)
+        data.pop("metrics", None)
+        rod = data["rod"]
+        rod["length"] = L
+    else:
+        rod = {
+            "length": L,
+            "density": _profile_spec(problem.base_scene.rod.density, L),
+            "b_prime": "auto",
+        }
+        data = {"rod": rod}
+    if "radius" in params or base_spec is None:
+        rod["radius"] = _profile_spec(scene.rod.radius, L)
+    if base_spec is None or "stiffness" in params:
+        rod["youngs_modulus"] = float(scene.rod.youngs_modulus)
+        if base_spec is not None:
+            rod["bending_stiffness"] = _scale_spec(rod.get("bending_stiffness"), k)
+            bp = rod.get("b_prime", "auto")
+            if bp not in ("auto", "zero"):
+                rod["b_prime"] = _scale_spec(bp, k)
+    modes = []
+    for mode in scene.drive.modes:
+        modes.append(
             {
-                "m": m,
-                "sperm_number_min": float(sp.min()),
-                "sperm_number_max": float(sp.max()),
-                "eta_max": float(np.max(c2**2 / c0)),
+                "m": float(mode.m),
+                "gamma": [float(x) for x in np.asarray(mode.gamma)],
+                "delta": [float(x) for x in np.asarray(mode.delta)],
             }
         )
-    sp_max = max(o["sperm_number_max"] for o in out)
-    sp_min = min(o["sperm_number_min"] for o in out)
-    eta = max(o["eta_max"] for o in out)
-    # share of the rod where even the most flexible mode is very stiff (Sp < 1)
-    stiff_share = float(np.mean(np.max(np.stack(sps), axis=0) < 1.0))
-    b_mode = problem.base_scene.rod.b_prime_mode
-    sp_text = f"sperm number Sp = L(m^2P^2rho/B)^(1/4) in [{sp_min:.3g}, {sp_max:.3g}]"
-    if sp_max < 1.0:
-        regime = "very stiff"
-        if b_mode == "zero":
-            text = (
-                f"very stiff ({sp_text}, all < 1): b'''' ~ 0, b is nearly a cubic and theta "
-                "nearly linear in s, and with the B' term dropped R(s) has almost no effect on the "
-                "motion: the data cannot determine R(s)."
-            )
-        else:
-            text = (
-                f"very stiff ({sp_text}, all < 1): (B b''')' ~ 0, so R(s) barely matters: it "
-                "enters only through B'/B = 4R'/R (its shape, never its scale), weighted by "
-                "gamma_4/delta_4."
-            )
-    elif sp_min < 1.0:
-        regime = "partly very stiff"
-        text = (
-            f"{sp_text}: below 1 (very stiff, where R(s) barely matters) on "
-            f"{stiff_share:.0%} of the rod for every mode, of order 1-10 or more elsewhere."
+    data["drive"] = {"P": float(scene.drive.P), "modes": modes}
+    samp = _solve_sampling(res.target)
+    base = [float(x) for x in np.asarray(scene.base)]
+    data["solve"] = {
+        "scheme": problem.scheme,
+        "amplitude": problem.amplitude,
+        "points": samp["points"],
+        "frames": samp["frames"],
+        "t_end": samp["t_end"],
+        "base": base,
+    }
+    angle = res.base_angle
+    if base_angle_supported():
+        data["solve"]["base_angle"] = angle
+    src = os.path.basename(res.target.path) if res.target.path else "a target"
+    notes = list(statements or [])
+    if not base_angle_supported() and abs(angle) > 0:
+        notes.insert(
+            0,
+            f"the fit rotates the rod about its base by {angle!r} rad, which this "
+            "version's scene format cannot hold: simulate shows the unrotated rod",
         )
-    elif sp_min > 10.0:
-        regime = "very flexible"
-        text = (
-            f"very flexible ({sp_text}, all > 10): the mode solutions grow like e^(Sp s), so "
-            "small changes of R(s) or gamma/delta move the tip a lot; expect an ill-conditioned "
-            "fit."
-        )
-    elif sp_max > 10.0:
-        regime = "partly very flexible"
-        text = (
-            f"{sp_text}: above 10 in places (the solutions grow like e^(Sp s) there; an "
-            "ill-conditioned fit), of order 1-10 elsewhere."
+    data["scene"] = {
+        "name": "fit",
+        "description": f"rod fitted to {src} by `jaxrod fit`",
+        "notes": "\n".join(notes),
+    }
+    text = "# written by `jaxrod fit` (see report.json for standard errors and identifiability)\n"
+    text += dump_toml(data)
+    scene_from_dict(_loads(text), "fit.toml")  # what we write must load
+    return text
+
+
+def _loads(text: str) -> dict:
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        import tomli as tomllib
+
+    return tomllib.loads(text)
+
+
+# --------------------------------------------------------------------------------------------------
+# Report and pictures
+# --------------------------------------------------------------------------------------------------
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, jax.Array):
+        return np.asarray(x).tolist()
+    raise TypeError(repr(x))
+
+
+def _finite_or_none(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def prediction_data_units(res: FitResult, *, s=None, t=None, on: str | None = None):
+    """The fitted model in data units (rotation included) at target points/times (or given)."""
+    problem = res.problem
+    L = problem.length
+    w0 = 2 * math.pi / problem.period
+    tgt = res.target
+    t = tgt.t if t is None else np.asarray(t)
+    on = on or ("centerline" if tgt.has_centerline else "tip")
+    if on == "centerline":
+        s = tgt.s if s is None else np.asarray(s)
+        out = problem.predict_nd(
+            res.params, s_nd=np.minimum(s / L, 1.0), t_nd=t * w0, on="centerline"
         )
     else:
-        regime = "R(s) matters"
-        text = f"{sp_text}: of order 1-10, where R(s) shapes the motion (seed NOTES item 5)."
-    return {"regime": regime, "text": text, "modes": out, "eta_max": eta}
+        out = problem.predict_nd(res.params, t_nd=t * w0, on="tip")
+    return np.asarray(out) * L
 
 
-def _direction_text(v, names, tol=0.25) -> str:
-    order = np.argsort(-np.abs(v))
-    parts = [f"{v[i]:+.2f} {names[i]}" for i in order if abs(v[i]) >= tol * np.abs(v).max()]
-    return " ".join(parts[:8]) + (" ..." if len(parts) > 8 else "")
+def predictions(res: FitResult) -> dict:
+    """The fitted model at the target's points and frames (data units): 'centerline' (or None)
+    and 'tip'. One evaluation each, shared by the report and the pictures."""
+    tgt = res.target
+    out = {"centerline": None}
+    if tgt.has_centerline:
+        out["centerline"] = prediction_data_units(res, on="centerline")
+    if tgt.has_centerline and math.isclose(tgt.s[-1], res.problem.length, rel_tol=1e-12):
+        out["tip"] = out["centerline"][:, -1]
+    else:
+        out["tip"] = prediction_data_units(res, on="tip")
+    return out
 
 
-def analyse(problem: P.Problem, params: dict) -> dict:
-    """The identifiability part of report.json (see the module docstring)."""
-    J, names, x, keys = jacobian(problem, params)
-    n, p = J.shape
-    loss = float(problem.loss(params))
-    dof = max(n - p, 1)
-    s_hat = math.sqrt(loss / dof)
-    # per-coordinate noise estimate in units of L (weights sum to 1 over points; n = 2 * points)
-    w = np.broadcast_to(np.asarray(problem.weights), problem.data.shape[:-1])
-    n_points = int(np.count_nonzero(w))
-    noise_nd = s_hat * math.sqrt(n_points)
-    floor = NOISE_FLOOR / math.sqrt(n_points)
-    s_eff = max(s_hat, floor)
-    U, S, Vt = np.linalg.svd(J, full_matrices=False)
-    with np.errstate(divide="ignore"):
-        se_dir = np.where(S > 0, s_eff / S, np.inf)
-    directions = []
-    for i in range(len(S)):
-        status = (
-            "undetermined"
-            if se_dir[i] > UNDETERMINED
-            else "poorly determined"
-            if se_dir[i] > POORLY
-            else "determined"
-        )
-        directions.append(
-            {
-                "singular_value": float(S[i]),
-                "standard_error": float(se_dir[i]) if np.isfinite(se_dir[i]) else None,
-                "status": status,
-                "direction": _direction_text(Vt[i], names),
-                "vector": [float(a) for a in Vt[i]],
-            }
-        )
-    # marginal standard errors: pseudo-inverse, numerically-zero directions give None
-    keep = S > S.max() * 1e-13 if S.size else np.zeros(0, bool)
-    cov = (Vt[keep].T / S[keep] ** 2) @ Vt[keep] * s_eff**2
-    null_weight = (Vt[~keep] ** 2).sum(axis=0) if (~keep).any() else np.zeros(p)
-    se = np.sqrt(np.maximum(np.diag(cov), 0))
-    se = [None if null_weight[i] > 1e-6 else float(se[i]) for i in range(p)]
-    undetermined = [d for d in directions if d["status"] == "undetermined"]
-    return {
-        "J": J,
-        "names": names,
-        "x": x,
-        "cov": cov,
-        "se": se,
-        "singular_values": [float(v) for v in S],
-        "directions": directions,
-        "undetermined": undetermined,
-        "noise_estimate_fraction_of_L": noise_nd,
-        "noise_floor_fraction_of_L": NOISE_FLOOR,
-        "n_data": n,
-        "n_params": p,
-        "regime": _stiffness_regime(problem, params),
+def build_report(
+    res: FitResult,
+    analysis: dict,
+    statements: list[str],
+    extra: dict | None = None,
+    preds: dict | None = None,
+) -> dict:
+    problem, tgt = res.problem, res.target
+    L = problem.length
+    preds = predictions(res) if preds is None else preds
+    pred_tip = preds["tip"]
+    tip_rms = float(np.sqrt(np.mean(np.sum((pred_tip - tgt.tip) ** 2, axis=-1))))
+    report = {
+        "format": REPORT_FORMAT,
+        "target": {
+            "path": tgt.path,
+            "sha256": tgt.digest,
+            "frames": tgt.frames,
+            "points": None if tgt.s is None else int(tgt.s.shape[0]),
+            "length": L,
+            "length_from": res.info.get("length_from"),
+            "period": problem.period,
+            "period_from": res.info.get("period_from"),
+            "unused_keys": list(tgt.extra_keys),
+        },
+        "options": {
+            **res.config.as_dict(),
+            **{
+                k: res.info.get(k)
+                for k in (
+                    "scheme",
+                    "amplitude",
+                    "on",
+                    "modes",
+                    "modes_from",
+                    "quad_panels",
+                    "base_scene",
+                )
+            },
+        },
+        "loss": {
+            "value": res.loss,
+            "definition": "weighted mean over the fitted points of |r_model - r_target|^2, in "
+            "units of L^2 (nondimensional: L = 1, period 2 pi)",
+            "points_used": int(np.size(problem.weights)),
+        },
+        "rms": {
+            "data_units": res.rms,
+            "fraction_of_L": res.rms / L,
+            "tip_data_units": tip_rms,
+            "tip_fraction_of_L": tip_rms / L,
+        },
+        "noise_estimate": {
+            "per_coordinate_data_units": analysis["noise_estimate_fraction_of_L"] * L,
+            "per_coordinate_fraction_of_L": analysis["noise_estimate_fraction_of_L"],
+        },
+        "fitted": fitted_values(res, analysis),
+        "identifiability": {
+            "statements": statements,
+            "parameter_names": analysis["names"],
+            "singular_values": analysis["singular_values"],
+            "directions": [
+                {k: v for k, v in d.items() if k != "vector"} | {"vector": d["vector"]}
+                for d in analysis["directions"]
+            ],
+            "undetermined_count": len(analysis["undetermined"]),
+            "thresholds": {
+                "undetermined_se": _uncertainty.UNDETERMINED,
+                "poorly_determined_se": _uncertainty.POORLY,
+                "noise_floor_fraction_of_L": _uncertainty.NOISE_FLOOR,
+            },
+            "regime": analysis["regime"],
+            "standard_errors_natural_units": dict(
+                zip(analysis["names"], analysis["se"], strict=True)
+            ),
+        },
+        "optimisation": {
+            "method": res.config.method,
+            "starts": [
+                {
+                    "loss": s["loss"],
+                    "steps": len(s["history"]),
+                    "steps_by_phase": _count(s["history"]),
+                }
+                for s in res.starts
+            ],
+            "best_start": res.info.get("best_start"),
+            "seconds": res.seconds,
+            "timings_s": res.info.get("timings_s"),
+            "traces": res.traces,
+            "complete": res.complete,
+        },
     }
+    if tgt.has_centerline:
+        pred = preds["centerline"]
+        err = np.sqrt(np.sum((pred - tgt.centerline) ** 2, axis=-1))
+        report["rms"]["all_points_data_units"] = float(np.sqrt(np.mean(err**2)))
+        report["rms"]["all_points_fraction_of_L"] = float(np.sqrt(np.mean(err**2)) / L)
+        report["rms"]["max_error_data_units"] = float(err.max())
+    if extra:
+        report.update(extra)
+    return json.loads(json.dumps(report, default=_json_default), parse_constant=lambda c: None)
+
+
+def _count(history) -> dict:
+    out: dict = {}
+    for phase, _ in history:
+        out[phase] = out.get(phase, 0) + 1
+    return out
+
+
+def write_outputs(
+    res: FitResult, out_dir: str, base_spec=None, truth_radius=None, pictures: bool = True
+) -> dict:
+    """Write fit.toml, report.json and the PNGs into `out_dir` (atomically). Returns the report."""
+    analysis = _uncertainty.analyse(res.problem, res.params)
+    statements = identifiability_statements(res, analysis)
+    toml_text = scene_toml(res, base_spec, statements)
+    # round trip: what `jaxrod simulate fit.toml` computes, against the fitted model
+    from jaxrod.io import scene_from_dict
+
+    spec = scene_from_dict(_loads(toml_text), "fit.toml")
+    scene = spec.build()
+    tgt = res.target
+    sim = jaxrod.simulate(scene, s=tgt.s if tgt.s is not None else None, t=tgt.t, throw=False)
+    preds = predictions(res)
+    model = preds["centerline"] if tgt.s is not None else preds["tip"]
+    got = np.asarray(sim.r) if tgt.s is not None else np.asarray(sim.tip)
+    angle = res.base_angle
+    if not base_angle_supported():
+        c, sn = math.cos(angle), math.sin(angle)
+        base = np.asarray(scene.base)
+        got = base + (got - base) @ np.array([[c, -sn], [sn, c]]).T
+    round_trip = float(np.max(np.abs(got - model)))
+    extra = {
+        "fit_toml": {
+            "file": "fit.toml",
+            "round_trip_max_error_data_units": round_trip,
+            "base_angle_in_toml": base_angle_supported(),
+            "simulate_samples_target_exactly": _solve_sampling(tgt)["_exact"],
+        },
+        "validity": sim.validity.as_dict(),
+    }
+    # the quadrature the fit used, checked at the optimum
+    _, fit_v = res.problem.predict_nd(res.params, validity=True)
+    q_err = float(fit_v.quad_error)  # nondimensional scene: already a fraction of L
+    extra["fit_quadrature"] = {
+        "panels": res.problem.quad_panels,
+        "error_estimate_fraction_of_L": q_err,
+        "within_core_tolerance": bool(fit_v.quad_ok),
+        # what matters for the fit: the quadrature error against the misfit it is part of
+        "negligible_against_rms": bool(q_err <= 1e-3 * res.rms / res.problem.length),
+    }
+    report = build_report(res, analysis, statements, extra, preds)
+    os.makedirs(out_dir, exist_ok=True)
+    atomic_write_text(os.path.join(out_dir, "fit.toml"), toml_text)
+    atomic_write_text(
+        os.path.join(out_dir, "report.json"), json.dumps(report, indent=2, default=_json_default)
+    )
+    if pictures:
+        from ._plots import plots
+
+        for name, data in plots(res, analysis, truth_radius, preds).items():
+            atomic_write_bytes(os.path.join(out_dir, name), data)
+    return report

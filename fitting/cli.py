@@ -113,7 +113,7 @@ def main(argv=None) -> int:
 
     from jaxrod.io import SceneError, read_scene
 
-    from . import _io, _outputs
+    from . import _io, _report
     from ._fit import FitError, fit
     from ._problem import FitConfig, FitConfigError
     from ._target import TargetError, load_target
@@ -181,7 +181,7 @@ def main(argv=None) -> int:
     if not res.complete:
         print(f"stopped after --max-steps {args.max_steps}; progress saved in {checkpoint}")
         return EXIT_INCOMPLETE
-    report = _outputs.write_outputs(res, out_dir, base_spec=base_spec, pictures=not args.no_plots)
+    report = _report.write_outputs(res, out_dir, base_spec=base_spec, pictures=not args.no_plots)
     L = res.problem.length
     print(
         f"fit: RMS error {res.rms:.4g} (data units) = {res.rms / L:.3%} of L, "

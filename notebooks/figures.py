@@ -33,7 +33,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import jaxrod.io as io  # noqa: E402
-from jaxrod.io._run import first_period_indices, frames_for_render, run_spec  # noqa: E402
+from jaxrod.pipeline import first_period_indices, frames_for_render, run_scene  # noqa: E402
 from jaxrod.render import render_snapshots  # noqa: E402
 
 SMALL = os.environ.get("JAXROD_FIGURES_SMALL", "") not in ("", "0")
@@ -55,7 +55,7 @@ for name in PRESETS:
             continue  # the continuous scheme compiles once per scene: CI runs three of them
         t0 = time.perf_counter()
         try:
-            run = run_spec(base.replace_solve(scheme=scheme), intersections=not SMALL)
+            run = run_scene(base.replace_solve(scheme=scheme), intersections=not SMALL)
         except Exception as err:  # noqa: BLE001 - a failing preset is reported in the table
             rows.append({"preset": name, "scheme": scheme, "validity": f"ERROR: {err}"[:120]})
             print(f"{name:15s} {scheme:10s} ERROR {err!r}"[:200], flush=True)
@@ -112,10 +112,10 @@ print("\n".join(table))
 # %%
 if not SMALL:
     for name in ("fig6.1", "fig6.3"):
-        run = run_spec(io.read_scene(name), intersections=False)
+        run = run_scene(io.read_scene(name), intersections=False)
         print(name, "tip distance over [0, 1.5]:", round(run.metrics["tip_distance_until"], 4))
     for name in ("fig5.3a", "fig5.3b"):
-        run = run_spec(io.read_scene(name), intersections=False)
+        run = run_scene(io.read_scene(name), intersections=False)
         print(
             name,
             "max deviation / L:",

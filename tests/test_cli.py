@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def jaxrod_cli(*args, cwd=None):
     return subprocess.run(
-        [sys.executable, "-m", "jaxrod.cli", *map(str, args)],
+        [sys.executable, "-m", "jaxrod_cli", *map(str, args)],
         cwd=cwd or ROOT,
         capture_output=True,
         text=True,
@@ -41,7 +41,7 @@ def test_scenes_lists_every_preset():
 
 def run_main(capsys, *args):
     """The CLI in-process (for the cases that never reach the simulator: fast)."""
-    from jaxrod import cli
+    import jaxrod_cli as cli
 
     code = cli.main([str(a) for a in args])
     out = capsys.readouterr()
@@ -209,7 +209,7 @@ def test_malformed_file_names_file_and_key(tmp_path):
 
 
 def test_fit_delegates_to_fitting_cli(monkeypatch):
-    from jaxrod import cli
+    import jaxrod_cli as cli
 
     seen = []
     fake = types.ModuleType("fitting.cli")

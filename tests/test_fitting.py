@@ -20,7 +20,8 @@ import tomllib
 
 import fitting
 import jaxrod
-from fitting import _outputs, _problem, _report
+from fitting import _problem, _uncertainty
+from fitting import _report as _outputs
 from fitting._synthetic import DEMO_LOG_RADIUS, demo_scene, demo_target, synthetic_target
 
 L, PERIOD = fitting._synthetic.DEMO_LENGTH, fitting._synthetic.DEMO_PERIOD
@@ -144,7 +145,7 @@ def test_synthetic_recovery_from_centerlines(centerline_fit):
     # the least-squares optimum is at least as good as the truth (which is a feasible point)
     truth_loss = float(prob.loss(truth))
     assert res.loss <= truth_loss * (1 + 1e-6)
-    analysis = _report.analyse(prob, res.params)
+    analysis = _uncertainty.analyse(prob, res.params)
     z, se = _z_scores(analysis, res.params, truth)
     names = analysis["names"]
     radius = [i for i, n in enumerate(names) if n.startswith("log_radius")]
@@ -353,7 +354,7 @@ def test_tip_only_recovery_where_identifiable(tmp_path):
     truth_p = _problem.params_from_scene(res.problem, truth)
     truth_p["angle"] = jnp.asarray(0.0)
     assert res.loss <= float(res.problem.loss(truth_p)) * (1 + 1e-6)
-    analysis = _report.analyse(res.problem, res.params)
+    analysis = _uncertainty.analyse(res.problem, res.params)
     z, se = _z_scores(analysis, res.params, truth_p)
     assert np.all(se < 0.05) and np.all(np.abs(z) < 4.0), (z, se)
 
@@ -367,7 +368,7 @@ def test_very_stiff_rod_is_flagged(tmp_path):
     config = fitting.FitConfig(fit=("radius", "gamma", "delta"), knots=3, scheme="continuous")
     prob, params0, _ = fitting.build_problem(target, config, base_scene=stiff)
     truth = _problem.params_from_scene(prob, stiff)
-    analysis = _report.analyse(prob, truth)
+    analysis = _uncertainty.analyse(prob, truth)
     assert analysis["regime"]["regime"] == "very stiff"
     assert analysis["regime"]["modes"][0]["sperm_number_max"] < 1
     res = fitting.FitResult(

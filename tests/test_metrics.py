@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxrod import _metrics as M
+from jaxrod import metrics as M
 
 L = 2.0
 S = np.linspace(0.0, L, 41)

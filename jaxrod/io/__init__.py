@@ -6,6 +6,9 @@ Nothing here is part of the numerical core; it builds `jaxrod.Scene` objects and
 from ._expr import Expression as Expression
 from ._expr import ExpressionError as ExpressionError
 from ._expr import parse_expression as parse_expression
+from ._files import OutputPathError as OutputPathError
+from ._files import atomic_write_bytes as atomic_write_bytes
+from ._files import atomic_write_text as atomic_write_text
 from ._npz import read_npz as read_npz
 from ._npz import write_npz as write_npz
 from ._scenes import PRESET_DIR as PRESET_DIR

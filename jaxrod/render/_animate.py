@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._metrics import cumulative_path_length
+from ..metrics import cumulative_path_length
 from ._draw import (
     GHOST_COLOUR,
     RodStyle,

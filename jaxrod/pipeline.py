@@ -1,6 +1,18 @@
-r"""Run a scene spec end to end: simulate it and its comparison rod, compute the seed's metrics.
+r"""A run end to end: simulate a scene and its comparison rod, compute the seed's metrics, and
+turn the result into pictures.
 
-Shared by the CLI (`jaxrod simulate`) and the figures notebook, so both report the same numbers.
+This is the orchestration layer above the numerical core (`jaxrod.simulate`) and the file layer
+(`jaxrod.io`): the `jaxrod simulate` command, the figures notebook and batch work call it, so they
+all report the same numbers.
+
+Example:
+    >>> import jax; jax.config.update("jax_enable_x64", True)
+    >>> from jaxrod.pipeline import run_scene, format_metrics
+    >>> run = run_scene("appendix", points=40, frames=20)
+    >>> run.ok
+    True
+    >>> print(format_metrics(run.metrics).splitlines()[0])  # doctest: +ELLIPSIS
+    tip distance over [0, 5] (20 frames): ...
 """
 
 from __future__ import annotations
@@ -10,10 +22,17 @@ import math
 
 import numpy as np
 
-from .. import _metrics as metrics_mod
-from ._scenes import SceneSpec
+from . import metrics as metrics_mod
+from .io import SceneSpec
 
-__all__ = ["Run", "run_spec", "compute_metrics", "format_metrics", "frames_for_render"]
+__all__ = [
+    "Run",
+    "run_scene",
+    "compute_metrics",
+    "format_metrics",
+    "frames_for_render",
+    "first_period_indices",
+]
 
 
 @dataclasses.dataclass
@@ -37,19 +56,21 @@ class Run:
         return ok
 
 
-def run_spec(
-    spec: SceneSpec,
+def run_scene(
+    spec,
     *,
     compare: str | None = None,
     compare_value=None,
     kappa_limit: float = 20.0,
     distance_until: float | None = None,
     intersections: bool = True,
+    **solve,
 ) -> Run:
-    """Simulate `spec` (with its `[solve]` settings) and its comparison rod, and compute metrics.
+    """Simulate a scene (with its `[solve]` settings) and its comparison rod; compute the metrics.
 
     Args:
-        spec: the scene (apply CLI overrides first with `spec.replace_solve`).
+        spec: a `jaxrod.io.SceneSpec` (apply overrides first with `spec.replace_solve` /
+            `spec.replace_keys`), or a preset name or TOML path (then `solve` overrides apply).
         compare: comparison rod (see `SceneSpec.comparison`); default the scene's `[compare]`.
             `"none"` disables it.
         compare_value: the comparison's constant (`"mean"`, `"base"`, `"tip"` or a number).
@@ -57,12 +78,19 @@ def run_spec(
         distance_until: also report the tip distance over [0, this time] (default: the scene's
             `[metrics] distance_until`).
         intersections: test frames for self-intersection (costly for very long runs).
+        **solve: `[solve]` overrides (`points`, `frames`, `t_end`, `scheme`, ...).
 
     Returns:
         A `Run`. Invalid results are returned (check `Run.ok`), never raised.
     """
     import jaxrod
 
+    if not isinstance(spec, SceneSpec):
+        from .io import read_scene
+
+        spec = read_scene(spec)
+    if solve:
+        spec = spec.replace_solve(**solve)
     scene = spec.build()
     outputs = ("r", "theta", "kappa", "tip")
     result = jaxrod.simulate(scene, outputs=outputs, throw=False, kappa_limit=kappa_limit)
@@ -97,7 +125,7 @@ def compute_metrics(
     distance_until: float | None = None,
     intersections: bool = True,
 ) -> dict:
-    """The seed's metrics of one result as a JSON-ready dict (see `jaxrod._metrics`)."""
+    """The seed's metrics of one result as a JSON-ready dict (see `jaxrod.metrics`)."""
     t = np.asarray(result.t)
     s = np.asarray(result.s)
     L = spec.length
@@ -176,7 +204,7 @@ def frames_for_render(run: Run, *, marks=True):
     import jax
     import jax.numpy as jnp
 
-    from ..render import Frames
+    from .render import Frames
 
     res = run.result
     s = jnp.asarray(res.s)

@@ -397,7 +397,7 @@ def _gauss_newton(
     problem: P.Problem, params: dict, keys, steps: int, damping: float = 1e-3
 ) -> dict:
     """Levenberg–Marquardt on the real loss in the parameters `keys` (others fixed)."""
-    from ._solve import lm_solve
+    from ._optimisers import lm_solve
 
     inner = {k: params[k] for k in keys}
     outer = {k: v for k, v in params.items() if k not in keys}

@@ -1,0 +1,126 @@
+"""`jaxrod simulate SCENE`: simulate a scene (and its comparison rod), print the validity report
+and the metrics, write the arrays, an animation and a picture.
+
+Exit status: 0 success; 2 bad input; 3 an invalid result (non-finite, unresolved or ill-conditioned
+numerics) -- nothing is written unless `--allow-invalid`, which writes the outputs marked invalid
+(`valid = False` in the npz, "INVALID" in the pictures) and exits 0. Leaving the model's
+small-curvature limit, or a self-crossing centre-line, is reported but is not an error.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from ._common import EXIT_INVALID, compare_value, fail, load_spec, solve_options
+
+
+def register(sub) -> None:
+    """Add the `simulate` command to the subparsers `sub`."""
+    sim = sub.add_parser("simulate", help="simulate a scene; print validity and metrics")
+    sim.add_argument("scene", help="preset name or scene TOML path")
+    solve_options(sim)
+    sim.add_argument("--out", metavar="RUN.npz", help="write the arrays and the scene to an npz")
+    movie = sim.add_mutually_exclusive_group()
+    movie.add_argument("--gif", metavar="PATH", help="write an animated GIF")
+    movie.add_argument("--mp4", metavar="PATH", help="write an MP4 video")
+    sim.add_argument("--png", metavar="PATH", help="write a picture of overlaid snapshots")
+    sim.add_argument(
+        "--compare",
+        metavar="ROD",
+        help="comparison rod: constant-radius, constant-density, a preset or a TOML "
+        "path ('none' to drop the scene's own [compare])",
+    )
+    sim.add_argument(
+        "--compare-value",
+        metavar="V",
+        help="the comparison constant: mean (default), base, tip or a number",
+    )
+    sim.add_argument(
+        "--distance-until", type=float, metavar="T", help="also report the tip distance over [0, T]"
+    )
+    sim.add_argument(
+        "--kappa-limit",
+        type=float,
+        default=20.0,
+        help="curvature limit of the small-curvature model (default 20)",
+    )
+    sim.add_argument(
+        "--allow-invalid",
+        action="store_true",
+        help="write outputs even when the result is invalid (marked invalid)",
+    )
+    sim.add_argument("--fps", type=float, default=13.0, help="animation frame rate (default 13)")
+    sim.add_argument("--stride", type=int, default=1, help="animate every STRIDE-th frame")
+    sim.add_argument("--dpi", type=int, default=80, help="animation resolution (default 80)")
+    sim.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sim.add_argument("--json", action="store_true", help="print the metrics as JSON at the end")
+
+    sim.set_defaults(func=cmd_simulate)
+
+
+def cmd_simulate(args) -> int:
+    from jaxrod.io import write_npz
+    from jaxrod.pipeline import first_period_indices, format_metrics, frames_for_render, run_scene
+
+    spec = load_spec(args)
+    if args.stride < 1:
+        raise ValueError(f"`--stride` must be >= 1, got {args.stride}")
+    run = run_scene(
+        spec,
+        compare=args.compare,
+        compare_value=compare_value(args.compare_value),
+        kappa_limit=args.kappa_limit,
+        distance_until=args.distance_until,
+    )
+    res = run.result
+    print(
+        f"scene: {spec.name or spec.source} ({spec.source}); scheme = {res.scheme}, "
+        f"amplitude = {res.amplitude}, {res.s.shape[0]} points x {res.t.shape[0]} frames, "
+        f"t in [0, {float(res.t[-1]):.4g}]"
+    )
+    print(res.validity.report())
+    if run.compare_result is not None:
+        print(f"comparison rod: {run.compare_spec.name}")
+        print("  " + run.compare_result.validity.report().replace("\n", "\n  "))
+    print(format_metrics(run.metrics))
+    if args.json:
+        print(json.dumps(run.metrics))
+    if not run.ok and not args.allow_invalid:
+        return fail(
+            "the result is invalid (see the validity report); nothing written. "
+            "Pass --allow-invalid to write it anyway, marked invalid.",
+            EXIT_INVALID,
+        )
+    if not run.ok:
+        print("jaxrod: warning: writing an INVALID result (marked invalid)", file=sys.stderr)
+    if args.out:
+        path = write_npz(
+            args.out,
+            res,
+            spec.to_toml(),
+            metrics=run.metrics,
+            compare=run.compare_result,
+            compare_toml=None if run.compare_spec is None else run.compare_spec.to_toml(),
+        )
+        print(f"wrote {path}")
+    movie = args.gif or args.mp4
+    if movie or args.png:
+        from jaxrod.render import render_animation, render_snapshots
+
+        frames = frames_for_render(run)
+        if movie:
+            path = render_animation(
+                movie,
+                frames,
+                fps=args.fps,
+                stride=args.stride,
+                dpi=args.dpi,
+                progress=not args.no_progress,
+                fmt="gif" if args.gif else "mp4",
+            )
+            print(f"wrote {path}")
+        if args.png:
+            path = render_snapshots(args.png, frames, first_period_indices(run))
+            print(f"wrote {path}")
+    return 0
