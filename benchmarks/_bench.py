@@ -32,6 +32,43 @@ def block(x):
     return jax.block_until_ready(x)
 
 
+def make_scheme(scheme: str, **options):
+    """A jaxrod scheme object from the benchmark tables' plain options.
+
+    `options`: `quad_nodes`, `quad_panels`, `quad_tol`, `solver`, `rtol`/`atol` (a PIDController),
+    `adjoint`, `max_steps`, `prefix_method` ("expm" or "diffrax", prefix scheme).
+    """
+    import diffrax
+
+    known = {"quad_nodes", "quad_panels", "quad_tol", "solver", "rtol", "atol", "adjoint",
+             "max_steps", "prefix_method"}
+    unknown = set(options) - known
+    if unknown:
+        raise ValueError(f"unknown scheme options {sorted(unknown)}")
+    default = jaxrod.as_scheme(scheme)
+    rule = jaxrod.GaussPanels(
+        options.get("quad_nodes", default.quadrature.nodes),
+        options.get("quad_panels"),
+        options.get("quad_tol"),
+    )
+    controller = None
+    if "rtol" in options or "atol" in options:
+        # unset ones keep simulate's float64 defaults
+        controller = diffrax.PIDController(
+            rtol=options.get("rtol", 1e-13), atol=options.get("atol", 1e-14)
+        )
+    ode = {k: options[k] for k in ("adjoint", "max_steps") if k in options}
+    if controller is not None:
+        ode["stepsize_controller"] = controller
+    if scheme == "continuous":
+        if "solver" in options:
+            ode["solver"] = options["solver"]
+        return jaxrod.Continuous(quadrature=rule, **ode)
+    if options.get("prefix_method", "expm") == "diffrax":
+        ode.setdefault("solver", options.get("solver", diffrax.Dopri8()))
+    return jaxrod.Prefix(quadrature=rule, **ode)
+
+
 class Timing(NamedTuple):
     first: float  # first call (tracing + compilation + one run), seconds
     warm: float  # median warm wall time, seconds

@@ -31,20 +31,16 @@ BASE = "appendix_literal"  # valid in both schemes
 
 def compiled_run(sc, scheme, s, t, outputs=("r",), **kw):
     """(compiled fn, args, panels): jit(simulate) on the array leaves of the scene."""
-    probe = jaxrod.simulate(sc, scheme=scheme, s=s, t=t, outputs=outputs, throw=False, **kw)
+    probe = jaxrod.simulate(
+        sc, _bench.make_scheme(scheme, **kw), s=s, t=t, outputs=outputs, throw=False
+    )
     panels = int(probe.validity.quad_panels)
+    fixed = _bench.make_scheme(scheme, **{**kw, "quad_panels": panels})
     dyn, static = eqx.partition(sc, eqx.is_array)
 
     def f(dyn):
         res = jaxrod.simulate(
-            eqx.combine(dyn, static),
-            scheme=scheme,
-            s=s,
-            t=t,
-            outputs=outputs,
-            throw=False,
-            quad_panels=panels,
-            **kw,
+            eqx.combine(dyn, static), fixed, s=s, t=t, outputs=outputs, throw=False
         )
         return [getattr(res, o) for o in outputs], res.validity.ok
 
@@ -164,10 +160,8 @@ def where_time_goes(spec_name="appendix", scheme="continuous"):
         ]
     )
     # host side: the input checks alone
-    from jaxrod import _simulate as S  # benchmark-only peek at the private validator
-
-    _, w, _, _, _ = _bench.timed(lambda: S._validate_scene(sc, np.asarray(s)) or np.zeros(1))
-    rows.append(["host: input checks (_validate_scene)", w * 1e3, ""])
+    _, w, _, _, _ = _bench.timed(lambda: jaxrod.check_structure(sc, np.asarray(s)) or np.zeros(1))
+    rows.append(["host: input checks (check_structure)", w * 1e3, ""])
     return rows
 
 

@@ -162,7 +162,7 @@ def run_jaxrod(spec, scheme, s, t, **kw):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            res = jaxrod.simulate(sc, scheme=scheme, s=s, t=t, throw=False, **kw)
+            res = jaxrod.simulate(sc, _bench.make_scheme(scheme, **kw), s=s, t=t, throw=False)
             _bench.block(res.r)
         return res, None
     except Exception as e:  # noqa: BLE001 -- classified as "error raised"

@@ -162,7 +162,12 @@ def gradient_target(name="appendix", scheme="continuous", repeats=7):
 
     def loss(scene):
         res = jaxrod.simulate(
-            scene, scheme=scheme, s=s, t=t, outputs=("tip",), throw=False, quad_panels=panels
+            scene,
+            _bench.make_scheme(scheme, quad_panels=panels),
+            s=s,
+            t=t,
+            outputs=("tip",),
+            throw=False,
         )
         return jnp.mean(jnp.sum((res.tip - target) ** 2, axis=-1))
 

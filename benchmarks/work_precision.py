@@ -80,7 +80,8 @@ def run_group(name, scheme, full, default_only=False):
     for label, kw in settings[:1] if default_only else settings:
         try:
             tm = _bench.timed(
-                lambda: jaxrod.simulate(sc, scheme=scheme, throw=False, **kw), repeats=5
+                lambda: jaxrod.simulate(sc, _bench.make_scheme(scheme, **kw), throw=False),
+                repeats=5,
             )
             first, warm, samples, res = tm.first, tm.warm, tm.samples, tm.out
             v = res.validity

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -158,27 +159,14 @@ def build_problem(
         info["base_scene"] = "default (nondimensional Sp = 3, R' = 0.3)"
     else:
         info["base_scene"] = base_scene.name or "given"
-        rod = base_scene.rod
-        base_scene = jaxrod.Scene(
-            jaxrod.Rod(
-                L,
-                rod.radius,
-                rod.density,
-                rod.youngs_modulus,
-                stiffness=rod.stiffness,
-                b_prime=rod.b_prime_mode if rod.b_prime_mode != "given" else rod.b_prime,
-            ),
-            base_scene.drive,
-            base_scene.base,
-            base_scene.settings,
-            base_scene.name,
-        )
+        # the target's length replaces the base scene's; everything else (base angle included)
+        # is kept
+        base_scene = eqx.tree_at(lambda sc: sc.rod.length, base_scene, jnp.asarray(L, float))
     scheme = config.scheme or base_scene.settings.scheme
     amplitude = config.amplitude or base_scene.settings.amplitude
 
     # --- fixed gamma/delta (nondimensional) from the base scene's modes
-    j = np.arange(4)
-    power = j if amplitude == "equation" else j - 4
+    power = jaxrod.gamma_length_power(amplitude)
     conv = L**power
     base_modes = {float(m.m): m for m in base_scene.drive.modes}
     fixed = np.zeros((2, len(modes), 4))
@@ -204,7 +192,7 @@ def build_problem(
         )
     if on == "centerline":
         idx = _subsample(target.s.shape[0], config.max_points)
-        s_nd = tuple(float(x) for x in target.s[idx] / L)
+        s_nd = jnp.asarray(target.s[idx] / L)
         data = target.centerline[:, idx] / L
         w = np.ones(target.centerline.shape[:2]) if target.weights is None else target.weights
         w = np.broadcast_to(w if w.ndim == 2 else w[:, None], target.centerline.shape[:2])[:, idx]
@@ -215,7 +203,7 @@ def build_problem(
         if w.ndim == 2:
             w = w[:, -1]
     w = np.asarray(w, float) / np.sum(w)
-    t_nd = tuple(float(x) for x in target.t * omega0)
+    t_nd = jnp.asarray(target.t * omega0)
 
     # --- initial nonlinear parameters
     params0: dict = {}

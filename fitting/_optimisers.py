@@ -28,13 +28,49 @@ from jax.flatten_util import ravel_pytree
 from ._problem import Problem
 
 
+def lm_step(res_fn, x, lam, f_ref=None):
+    r"""One Levenberg–Marquardt step on $\|\text{res}(x)\|^2$, accepted only if it does not
+    increase the loss and stays finite; the damping falls by 0.3 on success and grows by 10 on a
+    rejection (clipped to $[10^{-12}, 10^{12}]$). The one implementation the variable projection's
+    inner solve and the final polish share.
+
+    The Jacobian is formed column by column in forward mode (`jax.linearize` + `vmap`), so a
+    residual through diffrax needs its `ForwardMode` adjoint.
+
+    Args:
+        res_fn: the residual function of a flat vector.
+        x: the current point; lam: the damping.
+        f_ref: the loss the step must not exceed (default: the loss at `x`, which must then be
+            finite).
+
+    Returns:
+        `(x, lam, f, f_before, accepted)`: the new point (or `x`), the new damping, the loss there,
+        the loss before, and whether the step was accepted.
+    """
+    r, jvp = jax.linearize(res_fn, x)
+    J = jax.vmap(jvp, out_axes=1)(jnp.eye(x.size, dtype=x.dtype))
+    JTJ = J.T @ J
+    d = jnp.diag(JTJ)
+    reg = lam * (d + 1e-9 * jnp.max(d) + 1e-300)
+    dx = -jnp.linalg.solve(JTJ + jnp.diag(reg), J.T @ r)
+    x_new = x + dx
+    f = jnp.sum(r**2)
+    f_new = jnp.sum(res_fn(x_new) ** 2)
+    ok = jnp.isfinite(f_new) & jnp.all(jnp.isfinite(x_new))
+    if f_ref is None:  # from a non-finite loss no step is trusted
+        f_ref = f
+        ok = ok & jnp.isfinite(f)
+    ok = ok & (f_new <= f_ref)
+    lam = jnp.clip(jnp.where(ok, lam * 0.3, lam * 10.0), 1e-12, 1e12)
+    return jnp.where(ok, x_new, x), lam, jnp.where(ok, f_new, f_ref), f, ok
+
+
 def _lm_loop(problem: Problem, outer: dict, inner: dict, steps: int, damping, rtol=1e-12) -> dict:
     """At most `steps` Levenberg–Marquardt iterations in `inner`, stopping once an accepted step
     improves the loss by less than `rtol` (relative). Not meant to be differentiated."""
     x0, unravel = ravel_pytree(inner)
     if x0.size == 0 or steps == 0:
         return inner
-    eye = jnp.eye(x0.size, dtype=x0.dtype)
 
     def res_fn(x):
         # forward-mode Jacobians through diffrax need its ForwardMode adjoint
@@ -46,20 +82,8 @@ def _lm_loop(problem: Problem, outer: dict, inner: dict, steps: int, damping, rt
 
     def body(carry):
         k, x, lam, _ = carry
-        r, jvp = jax.linearize(res_fn, x)
-        J = jax.vmap(jvp, out_axes=1)(eye)
-        JTJ = J.T @ J
-        g = J.T @ r
-        d = jnp.diag(JTJ)
-        reg = lam * (d + 1e-9 * jnp.max(d) + 1e-300)
-        dx = -jnp.linalg.solve(JTJ + jnp.diag(reg), g)
-        x_new = x + dx
-        r_new = res_fn(x_new)
-        f, f_new = jnp.sum(r**2), jnp.sum(r_new**2)
-        ok = jnp.isfinite(f_new) & jnp.all(jnp.isfinite(x_new)) & (f_new <= f) & jnp.isfinite(f)
+        x, lam, f_new, f, ok = lm_step(res_fn, x, lam)
         done = (ok & (f - f_new <= rtol * f)) | ~jnp.isfinite(f)
-        x = jnp.where(ok, x_new, x)
-        lam = jnp.clip(jnp.where(ok, lam * 0.3, lam * 10.0), 1e-12, 1e12)
         return k + 1, x, lam, done
 
     init = (jnp.asarray(0), x0, jnp.asarray(damping, x0.dtype), jnp.asarray(False))
@@ -253,25 +277,16 @@ class GaussNewtonPolish:
         @eqx.debug.assert_max_traces(max_traces=1)
         def step(carry: LMCarry) -> LMCarry:
             x, unravel = ravel_pytree(carry.params)
-            eye = jnp.eye(x.size, dtype=x.dtype)
 
             def res_fn(xv):
                 return problem.residuals(unravel(xv), adjoint=diffrax.ForwardMode())
 
-            r, jvp = jax.linearize(res_fn, x)
-            J = jax.vmap(jvp, out_axes=1)(eye)
-            JTJ = J.T @ J
-            d = jnp.diag(JTJ)
-            reg = carry.lam * (d + 1e-9 * jnp.max(d) + 1e-300)
-            dx = -jnp.linalg.solve(JTJ + jnp.diag(reg), J.T @ r)
-            x_new = x + dx
-            f_new = jnp.sum(res_fn(x_new) ** 2)
-            ok = jnp.isfinite(f_new) & jnp.all(jnp.isfinite(x_new)) & (f_new <= carry.loss)
+            x, lam, loss, _, ok = lm_step(res_fn, x, carry.lam, carry.loss)
             new = LMCarry(
-                params=unravel(jnp.where(ok, x_new, x)),
+                params=unravel(x),
                 inner={},
-                lam=jnp.clip(jnp.where(ok, carry.lam * 0.3, carry.lam * 10.0), 1e-12, 1e12),
-                loss=jnp.where(ok, f_new, carry.loss),
+                lam=lam,
+                loss=loss,
                 rejects=jnp.where(ok, 0, carry.rejects + 1),
                 total_rejects=carry.total_rejects + jnp.where(ok, 0, 1),
                 steps=carry.steps + 1,

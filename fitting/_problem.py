@@ -43,31 +43,12 @@ FIT_NAMES = ("radius", "gamma", "delta", "P", "angle", "base", "stiffness")
 LINEAR_NAMES = ("gamma", "delta")
 DEFAULT_FIT = ("radius", "gamma", "delta", "angle")
 
-# name -> (profile class, [(field, transform)]); fields not listed keep the base/initial value.
-# transforms: "log" (value = exp p), "linear" (value = p), "length" (value = p L),
-# "log_length" (value = exp(p) L), "per_length" (value = p / L).
-FAMILIES: dict[str, tuple[type, list[tuple[str, str]]]] = {
-    "constant": (jaxrod.Constant, [("value", "log")]),
-    "exponential": (jaxrod.Exponential, [("scale", "log"), ("rate", "per_length")]),
-    "sinusoidal": (
-        jaxrod.Sinusoidal,
-        [
-            ("amplitude", "log"),
-            ("frequency", "per_length"),
-            ("phase", "linear"),
-            ("offset", "linear"),
-        ],
-    ),
-    "gaussian": (
-        jaxrod.Gaussian,
-        [
-            ("amplitude", "linear"),
-            ("centre", "length"),
-            ("width", "log_length"),
-            ("slope", "per_length"),
-            ("offset", "linear"),
-        ],
-    ),
+# The radius families a fit can use: jaxrod's profile families whose parameters are all scalars of
+# one length dimension (each declares its fields; see `jaxrod.profile_fields`), plus the log-spline.
+FAMILIES: dict[str, type] = {
+    name: cls
+    for name, cls in jaxrod.PROFILE_FAMILIES.items()
+    if all(not f.vector and f.length_power is not None for f in jaxrod.profile_fields(cls))
 }
 RADIUS_FAMILIES = ("logspline", *FAMILIES)
 
@@ -154,9 +135,9 @@ class FitConfig:
             if len(set(modes)) != len(modes):
                 raise FitConfigError(f"`modes` repeat a value: {self.modes!r}.")
             object.__setattr__(self, "modes", modes)
-        if self.scheme is not None and self.scheme not in jaxrod._scene.SCHEMES:
+        if self.scheme is not None and self.scheme not in jaxrod.SCHEMES:
             raise FitConfigError(f"`scheme` must be 'continuous' or 'prefix', got {self.scheme!r}.")
-        if self.amplitude is not None and self.amplitude not in jaxrod._scene.AMPLITUDES:
+        if self.amplitude is not None and self.amplitude not in jaxrod.AMPLITUDES:
             raise FitConfigError(
                 f"`amplitude` must be 'equation' or 'appendix', got {self.amplitude!r}."
             )
@@ -198,35 +179,36 @@ def _warp(profile, length, factor):
     return Warp(profile, jnp.asarray(length, float), jnp.asarray(factor, float))
 
 
-def _transform(kind: str, p, L):
-    if kind == "log":
-        return jnp.exp(p)
-    if kind == "linear":
-        return p
-    if kind == "length":
-        return p * L
-    if kind == "log_length":
-        return jnp.exp(p) * L
-    if kind == "per_length":
-        return p / L
-    raise AssertionError(kind)
+def fitted_fields(family: str):
+    """The fitted parameters of a radius family (`jaxrod.profile_fields` with `fitted`)."""
+    return [f for f in jaxrod.profile_fields(FAMILIES[family]) if f.fitted]
 
 
-def _untransform(kind: str, v, L):
-    v = float(v)
-    if kind == "log":
+def _transform(field, p, L):
+    """Unconstrained, nondimensional parameter -> the family's value (data units)."""
+    v = jnp.exp(p) if field.log else p
+    return v * L**field.length_power if field.length_power else v
+
+
+def _untransform(field, v, L):
+    v = float(v) / (L**field.length_power if field.length_power else 1.0)
+    if field.log:
         if v <= 0:
-            raise FitConfigError(f"a positive radius-family parameter is {v!r}.")
+            raise FitConfigError(f"a positive radius-family parameter `{field.name}` is {v!r}.")
         return math.log(v)
-    if kind == "linear":
-        return v
-    if kind == "length":
-        return v / L
-    if kind == "log_length":
-        return math.log(v / L)
-    if kind == "per_length":
-        return v * L
-    raise AssertionError(kind)
+    return v
+
+
+def transform_derivative(field, value: float, L: float) -> float:
+    """d(value)/d(parameter), for standard errors in data units."""
+    if field.log:
+        return value
+    return L**field.length_power if field.length_power else 1.0
+
+
+def _suffix(field) -> str:
+    parts = (["log"] if field.log else []) + {1: ["/L"], -1: ["*L"]}.get(field.length_power, [])
+    return f" ({', '.join(parts)})" if parts else ""
 
 
 def _sample_profile(profile, s):
@@ -271,8 +253,8 @@ class Problem(eqx.Module):
     """
 
     base_scene: jaxrod.Scene  # data units
-    s_nd: tuple[float, ...] | None = eqx.field(static=True)  # None for tip fits
-    t_nd: tuple[float, ...] = eqx.field(static=True)
+    s_nd: jax.Array | None  # (N,) nondimensional points of the target (None for tip fits)
+    t_nd: jax.Array  # (T,) nondimensional times
     data: jax.Array  # (T, N, 2) or (T, 2) nondim target
     weights: jax.Array  # broadcastable to data[..., 0], normalised to sum 1
     base_nd: jax.Array  # (2,)
@@ -321,11 +303,11 @@ class Problem(eqx.Module):
         p = params["radius"]
         if self.radius_family == "logspline":
             return jaxrod.LogSpline(p, L)
-        cls, fields = FAMILIES[self.radius_family]
+        cls = FAMILIES[self.radius_family]
         base = self.family_fixed
-        values = {f: getattr(base, f) for f in _family_fields(cls)}
-        for i, (field, kind) in enumerate(fields):
-            values[field] = _transform(kind, p[i], L)
+        values = {f.name: getattr(base, f.name) for f in jaxrod.profile_fields(cls)}
+        for i, field in enumerate(fitted_fields(self.radius_family)):
+            values[field.name] = _transform(field, p[i], L)
         return cls(**values)
 
     def gamma_delta_nd(self, params: dict):
@@ -341,7 +323,8 @@ class Problem(eqx.Module):
         return self.P0 * (jnp.exp(params["P"]) if "P" in params else 1.0)
 
     def angle(self, params: dict):
-        return params["angle"] if "angle" in params else jnp.asarray(0.0)
+        """The rigid base angle: fitted, or the base scene's."""
+        return params["angle"] if "angle" in params else self.base_scene.base_angle
 
     def base_position_nd(self, params: dict):
         return self.base_nd + (params["base"] if "base" in params else 0.0)
@@ -384,8 +367,7 @@ class Problem(eqx.Module):
         rod = self.base_scene.rod
         k = self.stiffness_factor(params)
         g_nd, d_nd = self.gamma_delta_nd(params)
-        j = jnp.arange(4)
-        power = j if self.amplitude == "equation" else j - 4
+        power = jnp.asarray(jaxrod.gamma_length_power(self.amplitude))
         conv = jnp.asarray(L, float) ** (-power)
         modes = [jaxrod.Mode(m, g_nd[i] * conv, d_nd[i] * conv) for i, m in enumerate(self.modes)]
         drive = jaxrod.Drive(self.P_nd(params) * w0, modes)
@@ -409,39 +391,34 @@ class Problem(eqx.Module):
         )
 
     # ----------------------------------------------------------------------------------------------
+    def simulation_scheme(self, adjoint=None) -> jaxrod.AbstractScheme:
+        """The scheme the fit simulates with: the problem's, at its fixed quadrature panels.
+
+        A scene that needs more ODE steps than 4096 is pathological for a fit (and a non-finite
+        trial step would otherwise grind through the core's default 16384 steps before failing).
+        """
+        if self.scheme == "continuous":
+            kwargs = {} if adjoint is None else {"adjoint": adjoint}
+            return jaxrod.Continuous(
+                max_steps=4096, quadrature=jaxrod.GaussPanels(3, self.quad_panels), **kwargs
+            )
+        return jaxrod.Prefix(quadrature=jaxrod.GaussPanels(12, self.quad_panels))
+
     def predict_nd(
         self, params: dict, *, s_nd=None, t_nd=None, on=None, adjoint=None, validity=False
     ):
         """Model output in nondimensional units: (T, N, 2) centre-lines or (T, 2) tip path."""
         on = self.on if on is None else on
-        s_nd = np.asarray(self.s_nd if s_nd is None else s_nd, float)
-        t_nd = np.asarray(self.t_nd if t_nd is None else t_nd, float)
+        s_nd = self.s_nd if s_nd is None else s_nd
+        t_nd = self.t_nd if t_nd is None else t_nd
         scene = self.scene_nd(params)
-        # a scene that needs more ODE steps than this is pathological for a fit (and a non-finite
-        # trial step would otherwise grind through the core's default 16384 steps before failing)
-        kwargs = {"max_steps": 4096}
-        if adjoint is not None:
-            kwargs["adjoint"] = adjoint
+        scheme = self.simulation_scheme(adjoint)
         if on == "centerline":
-            res = jaxrod.simulate(
-                scene,
-                s=s_nd,
-                t=t_nd,
-                outputs=("r",),
-                throw=False,
-                quad_panels=self.quad_panels,
-                **kwargs,
-            )
+            res = jaxrod.simulate(scene, scheme, s=s_nd, t=t_nd, outputs=("r",), throw=False)
             out = res.r
         else:
             res = jaxrod.simulate(
-                scene,
-                s=np.array([0.0, 1.0]),
-                t=t_nd,
-                outputs=("tip",),
-                throw=False,
-                quad_panels=self.quad_panels,
-                **kwargs,
+                scene, scheme, s=np.array([0.0, 1.0]), t=t_nd, outputs=("tip",), throw=False
             )
             out = res.tip
         # the base angle is the scene's (a rigid rotation about the base)
@@ -466,13 +443,9 @@ class Problem(eqx.Module):
         )
 
 
-def _family_fields(cls) -> list[str]:
-    return [f.name for f in dataclasses.fields(cls)]
-
-
 def family_initial(family: str, base_radius, L: float) -> tuple[Any, np.ndarray]:
     """(profile holding the unfitted fields, initial unconstrained params) for a radius family."""
-    cls, fields = FAMILIES[family]
+    cls = FAMILIES[family]
     if isinstance(base_radius, cls):
         prof = base_radius
     else:
@@ -488,7 +461,7 @@ def family_initial(family: str, base_radius, L: float) -> tuple[Any, np.ndarray]
             prof = jaxrod.Sinusoidal(mean / 3, 2 * math.pi / L, 0.0, 3.0)
         else:
             prof = jaxrod.Gaussian(mean / 2, L / 2, L / 4, 0.0, mean)
-    p0 = np.array([_untransform(kind, getattr(prof, f), L) for f, kind in fields])
+    p0 = np.array([_untransform(f, getattr(prof, f.name), L) for f in fitted_fields(family)])
     return prof, p0
 
 
@@ -502,15 +475,8 @@ def parameter_names(problem: Problem) -> dict[str, list[str]]:
                 names[key] = [f"log_radius[s={problem.length * i / (K - 1):.4g}]" for i in range(K)]
             else:
                 names[key] = [
-                    f"{problem.radius_family}.{f}"
-                    + {
-                        "log": " (log)",
-                        "log_length": " (log, /L)",
-                        "per_length": " (*L)",
-                        "length": " (/L)",
-                        "linear": "",
-                    }[kind]
-                    for f, kind in FAMILIES[problem.radius_family][1]
+                    f"{problem.radius_family}.{f.name}{_suffix(f)}"
+                    for f in fitted_fields(problem.radius_family)
                 ]
         elif key in LINEAR_NAMES:
             names[key] = [f"{key}[m={m:g}][{j}]" for m in problem.modes for j in range(4)]
@@ -564,8 +530,7 @@ def params_from_scene(problem: Problem, scene: jaxrod.Scene, angle: float = 0.0)
         p["angle"] = jnp.asarray(float(angle))
     if "base" in problem.fit:
         p["base"] = jnp.asarray(np.asarray(scene.base) / L) - problem.base_nd
-    j = np.arange(4)
-    power = j if problem.amplitude == "equation" else j - 4
+    power = jaxrod.gamma_length_power(problem.amplitude)
     by_m = {float(m.m): m for m in scene.drive.modes}
     for key in LINEAR_NAMES:
         if key in problem.fit:

@@ -61,27 +61,19 @@ def fitted_values(res: FitResult, analysis: dict) -> dict:
                 )
             out["radius"] = {"family": "logspline", "length": L, "knots": entries}
         else:
-            cls, fields = P.FAMILIES[problem.radius_family]
             prof = problem.radius_data(params)
             entries = {}
-            for i, (field, kind) in enumerate(fields):
-                value = float(getattr(prof, field))
+            for i, field in enumerate(P.fitted_fields(problem.radius_family)):
+                value = float(getattr(prof, field.name))
                 e = se[names["radius"][i]]
-                deriv = {
-                    "log": value,
-                    "linear": 1.0,
-                    "length": L,
-                    "log_length": value,
-                    "per_length": 1.0 / L,
-                }[kind]
-                entries[field] = {
+                deriv = P.transform_derivative(field, value, L)
+                entries[field.name] = {
                     "value": value,
                     "se": None if e is None else abs(deriv) * e,
                     "status": _status(e),
                 }
             out["radius"] = {"family": problem.radius_family, "parameters": entries}
-    j = np.arange(4)
-    power = j if problem.amplitude == "equation" else j - 4
+    power = jaxrod.gamma_length_power(problem.amplitude)
     conv = L ** (-power)
     for key in P.LINEAR_NAMES:
         if key in params:
@@ -238,55 +230,6 @@ def identifiability_statements(res: FitResult, analysis: dict) -> list[str]:
 # --------------------------------------------------------------------------------------------------
 
 
-def _profile_spec(profile, L: float):
-    """A jaxrod profile as a scene-file value (number or family table), in data units."""
-    if isinstance(profile, jaxrod.Constant):
-        return float(profile.value)
-    if isinstance(profile, P.Warp):
-        raise ValueError("internal: a warped profile cannot be written")
-    for family, cls in (
-        ("exponential", jaxrod.Exponential),
-        ("sinusoidal", jaxrod.Sinusoidal),
-        ("gaussian", jaxrod.Gaussian),
-        ("polynomial", jaxrod.Polynomial),
-        ("logspline", jaxrod.LogSpline),
-    ):
-        if isinstance(profile, cls):
-            out = {"family": family}
-            for f in P._family_fields(cls):
-                v = np.asarray(getattr(profile, f))
-                out[f] = [float(x) for x in v] if v.ndim else float(v)
-            return out
-    return None
-
-
-def _scale_spec(spec, k: float):
-    """A profile spec multiplied by k (for a fitted stiffness factor on a given B(s) or B')."""
-    if spec is None or k == 1.0:
-        return spec
-    if isinstance(spec, (int, float)):
-        return float(spec) * k
-    if isinstance(spec, str):
-        return f"({spec})*{k!r}"
-    spec = dict(spec)
-    fam = spec["family"]
-    lin = {
-        "constant": ["value"],
-        "exponential": ["scale", "offset"],
-        "sinusoidal": ["amplitude"],
-        "gaussian": ["amplitude", "slope", "offset"],
-        "polynomial": ["coeffs"],
-    }
-    if fam == "logspline":
-        spec["log_values"] = [v + math.log(k) for v in spec["log_values"]]
-    else:
-        for f in lin[fam]:
-            if f in spec:
-                v = spec[f]
-                spec[f] = [x * k for x in v] if isinstance(v, list) else v * k
-    return spec
-
-
 def _solve_sampling(target) -> dict:
     t = target.t
     frames = int(t.shape[0])
@@ -306,16 +249,9 @@ def _solve_sampling(target) -> dict:
     return out
 
 
-def base_angle_supported() -> bool:
-    """Whether the scene loader accepts `[solve] base_angle` (see notes/requests_issue4.md)."""
-    from jaxrod.io import _scenes
-
-    return "base_angle" in _scenes._SECTIONS.get("solve", ())
-
-
 def scene_toml(res: FitResult, base_spec=None, statements: list[str] | None = None) -> str:
     """fit.toml: the fitted scene in data units. `base_spec`: the base scene's `SceneSpec`."""
-    from jaxrod.io import dump_toml, scene_from_dict
+    from jaxrod.io import dump_toml, profile_to_spec, scale_profile_spec, scene_from_dict
 
     problem, params = res.problem, res.params
     L = problem.length
@@ -330,19 +266,19 @@ def scene_toml(res: FitResult, base_spec=None, statements: list[str] | None = No
     else:
         rod = {
             "length": L,
-            "density": _profile_spec(problem.base_scene.rod.density, L),
+            "density": profile_to_spec(problem.base_scene.rod.density),
             "b_prime": "auto",
         }
         data = {"rod": rod}
     if "radius" in params or base_spec is None:
-        rod["radius"] = _profile_spec(scene.rod.radius, L)
+        rod["radius"] = profile_to_spec(scene.rod.radius)
     if base_spec is None or "stiffness" in params:
         rod["youngs_modulus"] = float(scene.rod.youngs_modulus)
         if base_spec is not None:
-            rod["bending_stiffness"] = _scale_spec(rod.get("bending_stiffness"), k)
+            rod["bending_stiffness"] = scale_profile_spec(rod.get("bending_stiffness"), k)
             bp = rod.get("b_prime", "auto")
             if bp not in ("auto", "zero"):
-                rod["b_prime"] = _scale_spec(bp, k)
+                rod["b_prime"] = scale_profile_spec(bp, k)
     modes = []
     for mode in scene.drive.modes:
         modes.append(
@@ -363,17 +299,9 @@ def scene_toml(res: FitResult, base_spec=None, statements: list[str] | None = No
         "t_end": samp["t_end"],
         "base": base,
     }
-    angle = res.base_angle
-    if base_angle_supported():
-        data["solve"]["base_angle"] = angle
+    data["solve"]["base_angle"] = res.base_angle
     src = os.path.basename(res.target.path) if res.target.path else "a target"
     notes = list(statements or [])
-    if not base_angle_supported() and abs(angle) > 0:
-        notes.insert(
-            0,
-            f"the fit rotates the rod about its base by {angle!r} rad, which this "
-            "version's scene format cannot hold: simulate shows the unrotated rod",
-        )
     data["scene"] = {
         "name": "fit",
         "description": f"rod fitted to {src} by `jaxrod fit`",
@@ -575,17 +503,11 @@ def write_outputs(
     preds = predictions(res)
     model = preds["centerline"] if tgt.s is not None else preds["tip"]
     got = np.asarray(sim.r) if tgt.s is not None else np.asarray(sim.tip)
-    angle = res.base_angle
-    if not base_angle_supported():
-        c, sn = math.cos(angle), math.sin(angle)
-        base = np.asarray(scene.base)
-        got = base + (got - base) @ np.array([[c, -sn], [sn, c]]).T
     round_trip = float(np.max(np.abs(got - model)))
     extra = {
         "fit_toml": {
             "file": "fit.toml",
             "round_trip_max_error_data_units": round_trip,
-            "base_angle_in_toml": base_angle_supported(),
             "simulate_samples_target_exactly": _solve_sampling(tgt)["_exact"],
         },
         "validity": sim.validity.as_dict(),

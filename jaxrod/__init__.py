@@ -1,6 +1,15 @@
 """jaxrod: a fast, accurate, differentiable simulator of oscillating planar elastic rods whose
 structure varies along their length."""
 
+from ._basis import theta_basis as theta_basis
+from ._continuous import Continuous as Continuous
+from ._options import AMPLITUDES as AMPLITUDES
+from ._options import KAPPA_LIMIT as KAPPA_LIMIT
+from ._options import OUTPUTS as OUTPUTS
+from ._options import SCHEMES as SCHEMES
+from ._options import gamma_length_power as gamma_length_power
+from ._prefix import Prefix as Prefix
+from ._profiles import PROFILE_FAMILIES as PROFILE_FAMILIES
 from ._profiles import AbstractProfile as AbstractProfile
 from ._profiles import Constant as Constant
 from ._profiles import Exponential as Exponential
@@ -9,18 +18,24 @@ from ._profiles import Gaussian as Gaussian
 from ._profiles import LogSpline as LogSpline
 from ._profiles import Polynomial as Polynomial
 from ._profiles import Sinusoidal as Sinusoidal
+from ._profiles import profile_fields as profile_fields
+from ._quadrature import GaussPanels as GaussPanels
+from ._quadrature import GridRule as GridRule
 from ._scene import BVP as BVP
 from ._scene import Drive as Drive
 from ._scene import Mode as Mode
 from ._scene import Rod as Rod
 from ._scene import Scene as Scene
 from ._scene import Settings as Settings
-from ._simulate import OUTPUTS as OUTPUTS
+from ._scene import check_structure as check_structure
+from ._scheme import AbstractScheme as AbstractScheme
 from ._simulate import Result as Result
-from ._simulate import SimulationError as SimulationError
-from ._simulate import Validity as Validity
+from ._simulate import as_scheme as as_scheme
 from ._simulate import simulate as simulate
-from ._simulate import theta_basis as theta_basis
+from ._time import AbstractTimeEvaluation as AbstractTimeEvaluation
+from ._time import Direct as Direct
+from ._validity import SimulationError as SimulationError
+from ._validity import Validity as Validity
 
 __version__ = "0.1.0"
 

@@ -40,12 +40,13 @@ def _companion_apply(c0, c2, c3, phi):
     return jnp.stack([phi[:, 1, :], phi[:, 2, :], phi[:, 3, :], last], axis=1)
 
 
-def continuous_fundamental(rod, omega, save_s, *, solver, rtol, atol, max_steps, adjoint):
+def continuous_fundamental(rod, omega, save_s, *, solver, stepsize_controller, max_steps, adjoint):
     r"""$\Phi(s)$ of the variable-coefficient ODE, one diffrax solve from 0 to $L$.
 
     Args:
         omega: `(n,)` distinct angular frequencies.
         save_s: `(M,)` arc lengths in $[0, L]$, any order.
+        solver, stepsize_controller, max_steps, adjoint: as in `diffrax.diffeqsolve`.
 
     Returns:
         `(Phi, ok, num_steps)` with `Phi` of shape `(M, n, 4, 4)`.
@@ -72,7 +73,7 @@ def continuous_fundamental(rod, omega, save_s, *, solver, rtol, atol, max_steps,
         dt0=None,
         y0=y0,
         saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+        stepsize_controller=stepsize_controller,
         max_steps=max_steps,
         adjoint=adjoint,
         throw=False,
@@ -106,8 +107,8 @@ def _expm(mat, max_squarings=_MAX_SQUARINGS):
     k = jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 0.25))
     k = jax.lax.stop_gradient(jnp.clip(k, 0, max_squarings))
     scaled = mat * (2.0**-k)[..., None, None]
-    eye = jnp.eye(mat.shape[-1], dtype=mat.dtype)
-    e = jnp.broadcast_to(eye, mat.shape)
+    eye = jnp.broadcast_to(jnp.eye(mat.shape[-1], dtype=mat.dtype), mat.shape)
+    e = eye
     for j in range(_TAYLOR_DEGREE, 0, -1):
         e = eye + jnp.matmul(scaled, e) / j
     for i in range(max_squarings):
@@ -157,12 +158,12 @@ def prefix_fundamental_expm(c0, c2, c3, sigma, length, max_squarings=_MAX_SQUARI
     """
     a_tilde, mu = _balanced_operator(c0, c2, c3, length)  # (N, n, 4, 4), (N, n)
     e = _expm(a_tilde[:, None] * sigma[:, :, None, None, None], max_squarings)
-    d = mu[:, None, :, None] ** jnp.arange(4, dtype=mu.dtype)  # (N, 1, n, 4)
+    d = mu[:, None, :, None] ** jnp.arange(4, dtype=mu.dtype)[None, None, None, :]  # (N, 1, n, 4)
     return d[..., :, None] * e / d[..., None, :]
 
 
 def prefix_fundamental_diffrax(
-    c0, c2, c3, s_points, unit_x, *, solver, rtol, atol, max_steps, adjoint
+    c0, c2, c3, s_points, unit_x, *, solver, stepsize_controller, max_steps, adjoint
 ):
     r"""$\Phi_i(s_i x)$ for frozen coefficients by diffrax, vmapped over prefixes.
 
@@ -187,7 +188,7 @@ def prefix_fundamental_diffrax(
             dt0=None,
             y0=jnp.broadcast_to(jnp.eye(4, dtype=dtype), (n, 4, 4)),
             saveat=diffrax.SaveAt(ts=ts),
-            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+            stepsize_controller=stepsize_controller,
             max_steps=max_steps,
             adjoint=adjoint,
             throw=False,
@@ -198,14 +199,16 @@ def prefix_fundamental_diffrax(
     return phi, jnp.all(ok), jnp.max(steps)
 
 
-def bvp_initial_state(bvp, phi_end):
+def bvp_solve(orders, at_end, values, phi_end):
     r"""The $y(0)$ that meets four two-point conditions, and the condition number of the system.
 
     Row $j$ of the $4\times4$ system is $e_{k_j}^T$ (condition at 0) or $e_{k_j}^T\Phi(\text{end})$
-    (condition at the end), since $y(\text{end}) = \Phi(\text{end})\,y(0)$: the ODE is linear, so this
-    is exact (no Newton iteration).
+    (condition at the end), since $y(\text{end}) = \Phi(\text{end})\,y(0)$: the ODE is linear, so
+    this is exact (no Newton iteration).
 
     Args:
+        orders, at_end: the four conditions' derivative orders and locations (static).
+        values: `(..., 4)` right-hand sides, broadcastable against `phi_end`'s batch.
         phi_end: `(..., 4, 4)` fundamental matrix at the end.
 
     Returns:
@@ -213,13 +216,18 @@ def bvp_initial_state(bvp, phi_end):
     """
     eye = jnp.eye(4, dtype=phi_end.dtype)
     rows = []
-    for order, at_end in zip(bvp.orders, bvp.at_end, strict=True):
+    for order, end in zip(orders, at_end, strict=True):
         rows.append(
-            phi_end[..., order, :] if at_end else jnp.broadcast_to(eye[order], phi_end.shape[:-1])
+            phi_end[..., order, :] if end else jnp.broadcast_to(eye[order], phi_end.shape[:-1])
         )
     mat = jnp.stack(rows, axis=-2)
-    values = jnp.broadcast_to(bvp.values.astype(phi_end.dtype), mat.shape[:-1])
+    values = jnp.broadcast_to(values.astype(phi_end.dtype), mat.shape[:-1])
     y0 = jnp.linalg.solve(mat, values[..., None])[..., 0]
     sv = jnp.linalg.svd(mat, compute_uv=False)
     cond = sv[..., 0] / sv[..., -1]
     return y0, cond
+
+
+def bvp_initial_state(bvp, phi_end):
+    """`bvp_solve` for one `jaxrod.BVP`."""
+    return bvp_solve(bvp.orders, bvp.at_end, bvp.values, phi_end)

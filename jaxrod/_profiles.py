@@ -8,8 +8,9 @@ differentiate (a radius scale, spline values, ...), and every profile is a pure,
 from __future__ import annotations
 
 import abc
+import dataclasses
 from collections.abc import Callable
-from typing import Any
+from typing import Any, ClassVar, NamedTuple
 
 import equinox as eqx
 import jax
@@ -28,18 +29,72 @@ def _scalar(x, name: str) -> Array:
     return arr
 
 
+class FieldInfo(NamedTuple):
+    """What a profile family's parameter is (the scene reader, fitting and reports read this).
+
+    Attributes:
+        name: the field name (also the key in a scene file's family table).
+        log: fitting parametrises it by its log (it is positive in the family's use as R(s)).
+        length_power: its units are length^power (lengths are rescaled by it when a fit works in
+            units of L); None when that is not one power (polynomial coefficients).
+        fitted: whether fitting the family fits it (False: kept from the start).
+        vector: a list of numbers rather than one.
+    """
+
+    name: str
+    log: bool
+    length_power: int | None
+    fitted: bool
+    vector: bool
+
+
+def _param(*, log=False, length_power=0, fitted=True, vector=False):
+    return eqx.field(
+        metadata=dict(log=log, length_power=length_power, fitted=fitted, vector=vector)
+    )
+
+
 class AbstractProfile(eqx.Module):
-    """A scalar function of arc length $s$, pure and jittable."""
+    """A scalar function of arc length $s$, pure and jittable.
+
+    A built-in family names itself (`family`, the `family = "..."` of a scene file) and declares
+    its parameters with `profile_fields`.
+    """
+
+    family: ClassVar[str | None] = None
 
     @abc.abstractmethod
     def __call__(self, s: Float[ArrayLike, ""]) -> Float[Array, ""]:
         raise NotImplementedError
 
+    def scaled(self, factor) -> AbstractProfile:
+        """The profile times `factor` (a family stays in its family)."""
+        return Scaled(self, jnp.asarray(factor, dtype=jnp.result_type(float)))
+
+
+def profile_fields(cls) -> tuple[FieldInfo, ...]:
+    """The parameters of a profile family (a class or an instance), in constructor order."""
+    out = []
+    for f in dataclasses.fields(cls):
+        meta = f.metadata
+        out.append(
+            FieldInfo(
+                f.name,
+                bool(meta.get("log", False)),
+                meta.get("length_power", 0),
+                bool(meta.get("fitted", True)),
+                bool(meta.get("vector", False)),
+            )
+        )
+    return tuple(out)
+
 
 class Constant(AbstractProfile):
     """A constant profile, e.g. `Constant(1.5)` for $\\rho(s) = 1.5$."""
 
-    value: Float[Array, ""]
+    value: Float[Array, ""] = _param(log=True)
+
+    family: ClassVar[str] = "constant"
 
     def __init__(self, value: float | ArrayLike):
         self.value = _scalar(value, "value")
@@ -47,13 +102,18 @@ class Constant(AbstractProfile):
     def __call__(self, s):
         return self.value + jnp.zeros_like(jnp.asarray(s, dtype=jnp.result_type(self.value)))
 
+    def scaled(self, factor):
+        return Constant(self.value * factor)
+
 
 class Exponential(AbstractProfile):
     r"""$f(s) = \text{scale}\,e^{\text{rate}\cdot s} + \text{offset}$ (e.g. $R = 10e^{-2.8s}$)."""
 
-    scale: Float[Array, ""]
-    rate: Float[Array, ""]
-    offset: Float[Array, ""]
+    scale: Float[Array, ""] = _param(log=True)
+    rate: Float[Array, ""] = _param(length_power=-1)
+    offset: Float[Array, ""] = _param(fitted=False)
+
+    family: ClassVar[str] = "exponential"
 
     def __init__(self, scale, rate, offset=0.0):
         self.scale = _scalar(scale, "scale")
@@ -63,6 +123,9 @@ class Exponential(AbstractProfile):
     def __call__(self, s):
         return self.scale * jnp.exp(self.rate * s) + self.offset
 
+    def scaled(self, factor):
+        return Exponential(self.scale * factor, self.rate, self.offset * factor)
+
 
 class Sinusoidal(AbstractProfile):
     r"""$f(s) = \text{amplitude}\,(\sin(\text{frequency}\cdot s + \text{phase}) + \text{offset})$.
@@ -70,10 +133,12 @@ class Sinusoidal(AbstractProfile):
     The seed's $R(s) = 3(\sin 9s + 1.3)$ is `Sinusoidal(3.0, 9.0, 0.0, 1.3)`.
     """
 
-    amplitude: Float[Array, ""]
-    frequency: Float[Array, ""]
-    phase: Float[Array, ""]
-    offset: Float[Array, ""]
+    amplitude: Float[Array, ""] = _param(log=True)
+    frequency: Float[Array, ""] = _param(length_power=-1)
+    phase: Float[Array, ""] = _param()
+    offset: Float[Array, ""] = _param()
+
+    family: ClassVar[str] = "sinusoidal"
 
     def __init__(self, amplitude, frequency, phase=0.0, offset=0.0):
         self.amplitude = _scalar(amplitude, "amplitude")
@@ -84,16 +149,21 @@ class Sinusoidal(AbstractProfile):
     def __call__(self, s):
         return self.amplitude * (jnp.sin(self.frequency * s + self.phase) + self.offset)
 
+    def scaled(self, factor):
+        return Sinusoidal(self.amplitude * factor, self.frequency, self.phase, self.offset)
+
 
 class Gaussian(AbstractProfile):
     r"""$f(s) = \text{amplitude}\,e^{-((s-\text{centre})/\text{width})^2} + \text{slope}\cdot s
     + \text{offset}$ (the seed's sperm-cell profile, Figure 6.2)."""
 
-    amplitude: Float[Array, ""]
-    centre: Float[Array, ""]
-    width: Float[Array, ""]
-    slope: Float[Array, ""]
-    offset: Float[Array, ""]
+    amplitude: Float[Array, ""] = _param()
+    centre: Float[Array, ""] = _param(length_power=1)
+    width: Float[Array, ""] = _param(log=True, length_power=1)
+    slope: Float[Array, ""] = _param(length_power=-1)
+    offset: Float[Array, ""] = _param()
+
+    family: ClassVar[str] = "gaussian"
 
     def __init__(self, amplitude, centre, width, slope=0.0, offset=0.0):
         self.amplitude = _scalar(amplitude, "amplitude")
@@ -106,11 +176,22 @@ class Gaussian(AbstractProfile):
         z = (s - self.centre) / self.width
         return self.amplitude * jnp.exp(-(z**2)) + self.slope * s + self.offset
 
+    def scaled(self, factor):
+        return Gaussian(
+            self.amplitude * factor,
+            self.centre,
+            self.width,
+            self.slope * factor,
+            self.offset * factor,
+        )
+
 
 class Polynomial(AbstractProfile):
     r"""$f(s) = \sum_i c_i s^i$ (the appendix's "B entered as a polynomial")."""
 
-    coeffs: Float[Array, " n"]
+    coeffs: Float[Array, " n"] = _param(length_power=None, vector=True)
+
+    family: ClassVar[str] = "polynomial"
 
     def __init__(self, coeffs):
         coeffs = jnp.asarray(coeffs, dtype=jnp.result_type(float))
@@ -123,6 +204,9 @@ class Polynomial(AbstractProfile):
     def __call__(self, s):
         return jnp.polyval(self.coeffs[::-1], s)
 
+    def scaled(self, factor):
+        return Polynomial(self.coeffs * factor)
+
 
 class LogSpline(AbstractProfile):
     r"""A smooth positive profile: $f(s) = \exp(S(s))$, where $S$ is the natural cubic spline through
@@ -132,8 +216,10 @@ class LogSpline(AbstractProfile):
     knot values: the parametrisation used when fitting $R(s)$.
     """
 
-    log_values: Float[Array, " K"]
-    length: Float[Array, ""]
+    log_values: Float[Array, " K"] = _param(vector=True)
+    length: Float[Array, ""] = _param(log=True, length_power=1)
+
+    family: ClassVar[str] = "logspline"
 
     def __init__(self, log_values, length):
         log_values = jnp.asarray(log_values, dtype=jnp.result_type(float))
@@ -171,6 +257,9 @@ class LogSpline(AbstractProfile):
         )
         return jnp.exp(value)
 
+    def scaled(self, factor):
+        return LogSpline(self.log_values + jnp.log(factor), self.length)
+
 
 class Function(AbstractProfile):
     """Any JAX-traceable callable: `fn(s)`, or `fn(s, params)` when `params` (a pytree) is given.
@@ -185,6 +274,22 @@ class Function(AbstractProfile):
         if self.params is None:
             return self.fn(s)
         return self.fn(s, self.params)
+
+
+class Scaled(AbstractProfile):
+    """`factor * inner(s)`: a profile scaled by a constant (for profiles without a family)."""
+
+    inner: AbstractProfile
+    factor: Float[Array, ""]
+
+    def __call__(self, s):
+        return self.factor * self.inner(s)
+
+
+#: The built-in families by name (the `family = "..."` of a scene file's profile table).
+PROFILE_FAMILIES: dict[str, type[AbstractProfile]] = {
+    cls.family: cls for cls in (Constant, Exponential, Sinusoidal, Gaussian, Polynomial, LogSpline)
+}
 
 
 def as_profile(x, name: str) -> AbstractProfile:

@@ -17,8 +17,74 @@ from __future__ import annotations
 
 import functools
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+
+
+class GaussPanels(eqx.Module):
+    r"""Composite Gauss–Legendre panels, with a Gauss–Kronrod error estimate.
+
+    In the continuous scheme each interval between consecutive output points (and from 0 to the
+    first, from the last to $L$) is split into `panels` equal panels; in the prefix scheme each
+    $[0, s_i]$ is. Each panel has `nodes` Gauss points (exact to degree $2\,\text{nodes}-1$).
+
+    Args:
+        nodes: Gauss–Legendre nodes per panel.
+        panels: panels per interval, or `None`: chosen automatically and doubled (up to 4 times,
+            concrete inputs only) until the error estimate meets `tol`.
+        tol: the tolerance of the error estimate (default $\max(10^{-10}, 10^4\epsilon)\,L$).
+
+    Example:
+        >>> import jaxrod
+        >>> jaxrod.Prefix(quadrature=jaxrod.GaussPanels(nodes=8, panels=3))  # doctest: +ELLIPSIS
+        Prefix(...)
+    """
+
+    nodes: int = eqx.field(static=True)
+    panels: int | None = eqx.field(static=True, default=None)
+    tol: float | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        if not (isinstance(self.nodes, (int, np.integer)) and self.nodes >= 1):
+            raise ValueError(f"`nodes` must be an integer >= 1, got {self.nodes!r}.")
+        if self.panels is not None and not (
+            isinstance(self.panels, (int, np.integer)) and self.panels >= 1
+        ):
+            raise ValueError(f"`panels` must be an integer >= 1 or None, got {self.panels!r}.")
+        _check_tol(self.tol)
+
+
+class GridRule(eqx.Module):
+    r"""Integrate on the output points themselves (plus 0 and $L$): no evaluation beyond them.
+
+    Cumulative weights from local interpolation of order `order` (8), checked against order
+    `check_order` (6). Continuous scheme only; it pays off when the output grid already resolves
+    $\theta$ (many points).
+
+    Args:
+        tol: the tolerance of the error estimate (default as `GaussPanels`).
+    """
+
+    order: int = eqx.field(static=True, default=8)
+    check_order: int = eqx.field(static=True, default=6)
+    tol: float | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        for name in ("order", "check_order"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and v >= 2):
+                raise ValueError(f"`{name}` must be an integer >= 2, got {v!r}.")
+        if self.check_order >= self.order:
+            raise ValueError(
+                f"`check_order` must be lower than `order`, got {self.check_order} >= {self.order}."
+            )
+        _check_tol(self.tol)
+
+
+def _check_tol(tol):
+    if tol is not None and not (isinstance(tol, (int, float)) and 0 < tol < float("inf")):
+        raise ValueError(f"`tol` must be a positive number or None, got {tol!r}.")
 
 
 @functools.cache
@@ -62,13 +128,17 @@ def kronrod_unit(nodes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def panel_nodes(left, width, nodes: int):
     """Gauss nodes and weights on panels `[left, left + width]`: shape `(..., nodes)` each."""
     x, w = gauss_legendre_unit(nodes)
-    x = jnp.asarray(x, dtype=left.dtype)
-    w = jnp.asarray(w, dtype=left.dtype)
+    lead = (None,) * jnp.ndim(left)
+    x = jnp.asarray(x, dtype=left.dtype)[lead]
+    w = jnp.asarray(w, dtype=left.dtype)[lead]
     return left[..., None] + width[..., None] * x, width[..., None] * w
 
 
 def integrate_direction(theta, weights):
-    r"""$\sum_j w_j (\cos\theta_j, \sin\theta_j)$ over the last axis: `(..., 2)`."""
+    r"""$\sum_j w_j (\cos\theta_j, \sin\theta_j)$ over the last axis: `(..., 2)`.
+
+    `weights`: `(nodes,)` (the same for every row) or the shape of `theta`'s trailing axes."""
+    weights = weights[(None,) * (theta.ndim - weights.ndim)]
     return jnp.stack(
         [jnp.sum(weights * jnp.cos(theta), axis=-1), jnp.sum(weights * jnp.sin(theta), axis=-1)],
         axis=-1,
@@ -95,59 +165,79 @@ def kronrod_error(theta_gauss, theta_extra, width, nodes: int):
     return width * jnp.sqrt(jnp.sum(d**2, axis=-1))
 
 
-def grid_weights(points: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
-    r"""Cumulative-quadrature weights on a sorted grid, from local interpolation (numpy, once).
-
-    For each interval $[x_j, x_{j+1}]$, the integral of the polynomial interpolating the `order`
-    grid values nearest to it (a stencil centred on the interval where the grid allows):
-    $\int_{x_j}^{x_{j+1}} f \approx \sum_m W_{jm} f(x_{i_{jm}})$, with error
-    $O(h^{\text{order}+1} f^{(\text{order})})$ per interval. No evaluation off the grid is needed, so
-    when the output grid already resolves $\theta$ the quadrature costs nothing beyond the outputs.
-
-    Returns:
-        `(weights, index)`, both of shape `(len(points) - 1, order)`.
-    """
-    x = np.asarray(points, dtype=np.float64)
-    n = x.size
+def grid_stencils(n: int, order: int) -> np.ndarray:
+    """First stencil point of each of the `n + 1` intervals of an `n`-point grid extended to both
+    ends (`[lo, x_0]`, the `n - 1` interior intervals, `[x_{n-1}, hi]`): centred where the grid
+    allows, pinned to the first/last window near the ends."""
     if n < order:
         raise ValueError(f"grid quadrature of order {order} needs >= {order} points, got {n}.")
     half = order // 2
-    start = np.clip(np.arange(n - 1) - (half - 1), 0, n - order)
+    interior = np.clip(np.arange(n - 1) - (half - 1), 0, n - order)
+    return np.concatenate([[0], interior, [n - order]]).astype(int)
+
+
+def grid_weights(points, order: int, lo, hi):
+    r"""Cumulative-quadrature weights on a sorted grid, from local interpolation.
+
+    For each interval (from `lo` to the first point, between consecutive points, from the last
+    point to `hi`), the integral of the polynomial interpolating the `order` grid values nearest to
+    it (a stencil centred on the interval where the grid allows):
+    $\int_{a_j}^{b_j} f \approx \sum_m W_{jm} f(x_{i_{jm}})$, with error
+    $O(h^{\text{order}+1} f^{(\text{order})})$ per interval. No evaluation off the grid is needed,
+    so when the output grid already resolves $\theta$ the quadrature costs nothing beyond the
+    outputs. `points`, `lo` and `hi` may be traced (only the number of points is static); an end
+    interval of zero width (`lo == points[0]`) has zero weights.
+
+    Returns:
+        `weights` of shape `(len(points) + 1, order)` (see `grid_apply`).
+    """
+    x = jnp.asarray(points)
+    dtype = x.dtype
+    start = grid_stencils(x.shape[0], order)
     index = start[:, None] + np.arange(order)[None, :]
     gl_x, gl_w = np.polynomial.legendre.leggauss(order)
-    nodes = x[index]  # (n-1, order)
-    a, b = x[:-1, None], x[1:, None]
+    nodes = x[index]  # (n+1, order)
+    a = jnp.concatenate([jnp.asarray(lo, dtype)[None], x])[:, None]
+    b = jnp.concatenate([x, jnp.asarray(hi, dtype)[None]])[:, None]
     centre = (nodes[:, :1] + nodes[:, -1:]) / 2
     scale = (nodes[:, -1:] - nodes[:, :1]) / 2
-    vander = np.polynomial.legendre.legvander((nodes - centre) / scale, order - 1)  # (j, pt, deg)
+    vander = _legvander((nodes - centre) / scale, order)  # (j, pt, deg)
     # moments of the Legendre basis over [a, b], exactly by Gauss–Legendre (degree < 2*order)
-    q = (a + b) / 2 + (b - a) / 2 * gl_x[None, :]
-    basis = np.polynomial.legendre.legvander((q - centre) / scale, order - 1)  # (j, q, deg)
-    moments = (b - a) / 2 * np.einsum("q,jqd->jd", gl_w, basis)
-    weights = np.linalg.solve(np.swapaxes(vander, 1, 2), moments[..., None])[..., 0]
-    return weights, index
+    q = (a + b) / 2 + (b - a) / 2 * jnp.asarray(gl_x, dtype)[None, :]
+    basis = _legvander((q - centre) / scale, order)  # (j, q, deg)
+    moments = (b - a) / 2 * jnp.einsum("q,jqd->jd", jnp.asarray(gl_w, dtype), basis)
+    return jnp.linalg.solve(jnp.swapaxes(vander, 1, 2), moments[..., None])[..., 0]
+
+
+def _legvander(x, order: int):
+    """Legendre polynomials $P_0..P_{order-1}$ at `x` (three-term recurrence): `(..., order)`."""
+    p = [jnp.ones_like(x), x]
+    for n in range(1, order - 1):
+        p.append(((2 * n + 1) * x * p[n] - n * p[n - 1]) / (n + 1))
+    return jnp.stack(p[:order], axis=-1)
 
 
 def grid_apply(values, weights, order: int):
-    r"""$\sum_m W_{jm} f(x_{i_{jm}})$ for the stencils of `grid_weights`: `(..., G-1)` from `(..., G)`.
+    r"""$\sum_m W_{jm} f(x_{i_{jm}})$ for the stencils of `grid_weights`: `(..., G+1)` from
+    `(..., G)`.
 
     Interior rows are sums of `order` shifted slices (fused elementwise work); the few rows near
     the ends, whose stencils are pinned to the first/last window, are small matrix products.
     """
     g = values.shape[-1]
-    half = order // 2
-    start = np.clip(np.arange(g - 1) - (half - 1), 0, g - order)
+    start = grid_stencils(g, order)
     head = int(np.sum(start == 0))
     tail = int(np.sum(start == g - order)) if g > order else 0
-    mid = g - 1 - head - tail
+    mid = g + 1 - head - tail
     parts = [values[..., :order] @ weights[:head].T]
     if mid > 0:
         s0 = int(start[head])
         w_mid = weights[head : head + mid]
-        acc = w_mid[:, 0] * values[..., s0 : s0 + mid]
+        lead = (None,) * (values.ndim - 1)
+        acc = w_mid[(*lead, slice(None), 0)] * values[..., s0 : s0 + mid]
         for m in range(1, order):
-            acc = acc + w_mid[:, m] * values[..., s0 + m : s0 + m + mid]
+            acc = acc + w_mid[(*lead, slice(None), m)] * values[..., s0 + m : s0 + m + mid]
         parts.append(acc)
     if tail > 0:
-        parts.append(values[..., g - order :] @ weights[g - 1 - tail :].T)
+        parts.append(values[..., g - order :] @ weights[g + 1 - tail :].T)
     return jnp.concatenate(parts, axis=-1)

@@ -9,15 +9,20 @@ from __future__ import annotations
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._options import (
+    AMPLITUDES,
+    DEFAULT_FRAMES,
+    DEFAULT_POINTS,
+    DEFAULT_T_END,
+    SCHEMES,
+    check_choice,
+)
 from ._profiles import AbstractProfile, _is_concrete, _scalar, as_profile
-
-SCHEMES = ("continuous", "prefix")
-AMPLITUDES = ("equation", "appendix")
-B_PRIME_MODES = ("auto", "zero", "given")
 
 
 def _check_positive(value, name: str) -> None:
@@ -228,17 +233,15 @@ class Drive(eqx.Module):
 class Settings(eqx.Module):
     """Default solve settings carried by a scene (each can be overridden per `simulate` call)."""
 
-    scheme: str = eqx.field(static=True, default="continuous")
-    amplitude: str = eqx.field(static=True, default="equation")
-    points: int = eqx.field(static=True, default=600)
-    frames: int = eqx.field(static=True, default=368)
-    t_end: float = eqx.field(static=True, default=5.0)
+    scheme: str = eqx.field(static=True, default=SCHEMES[0])
+    amplitude: str = eqx.field(static=True, default=AMPLITUDES[0])
+    points: int = eqx.field(static=True, default=DEFAULT_POINTS)
+    frames: int = eqx.field(static=True, default=DEFAULT_FRAMES)
+    t_end: float = eqx.field(static=True, default=DEFAULT_T_END)
 
     def __check_init__(self):
-        if self.scheme not in SCHEMES:
-            raise ValueError(f"`scheme` must be one of {SCHEMES}, got {self.scheme!r}.")
-        if self.amplitude not in AMPLITUDES:
-            raise ValueError(f"`amplitude` must be one of {AMPLITUDES}, got {self.amplitude!r}.")
+        check_choice(self.scheme, "scheme", SCHEMES)
+        check_choice(self.amplitude, "amplitude", AMPLITUDES)
         if not (isinstance(self.points, (int, np.integer)) and self.points >= 1):
             raise ValueError(
                 f"`points` must be an integer >= 1 (the rod then has points+1 output points, "
@@ -289,3 +292,53 @@ class Scene(eqx.Module):
         self.base_angle = _scalar(base_angle, "base_angle")
         self.settings = Settings() if settings is None else settings
         self.name = name
+
+
+#: Where the whole-rod check samples the structure (besides the output points).
+CHECK_POINTS = 513
+
+
+@eqx.filter_jit
+def _structure_values(rod, grid):
+    out = {
+        "radius": jax.vmap(rod.radius)(grid),
+        "density": jax.vmap(rod.density)(grid),
+    }
+    if rod.stiffness is not None:  # else B = E pi R^4 / 4 > 0 follows from E, R > 0
+        out["stiffness"] = jax.vmap(rod.stiffness)(grid)
+    return out
+
+
+def check_structure(scene: Scene, s=None) -> None:
+    r"""The one rod-wide check (host side, concrete scenes): $L$, $E$, $P$ positive and finite, and
+    $R$, $\rho$, $B$ positive and finite on $[0, L]$ — sampled on 513 points and at `s`.
+
+    (Sampling is all a Python function allows; the scene reader proves positivity of expression
+    profiles, and every simulation reports the minimum over the points it evaluated.)
+
+    Raises:
+        ValueError: naming the parameter, the point and the value.
+    """
+    rod = scene.rod
+    for name, value in [
+        ("length", rod.length),
+        ("youngs_modulus", rod.youngs_modulus),
+        ("P", scene.drive.P),
+    ]:
+        v = float(value)
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"`{name}` must be positive and finite, got {v!r}.")
+    L = float(rod.length)
+    grid = np.linspace(0.0, L, CHECK_POINTS)
+    if s is not None:
+        grid = np.unique(np.concatenate([grid, np.asarray(s, float)]))
+    values = _structure_values(rod, jnp.asarray(grid))
+    for name, v in values.items():
+        v = np.broadcast_to(np.asarray(v, float), grid.shape)
+        bad = ~(np.isfinite(v) & (v > 0))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"`{name}` must be positive and finite on the whole rod [0, {L:g}], got "
+                f"{name}({float(grid[i]):.6g}) = {float(v[i]):.6g}."
+            )

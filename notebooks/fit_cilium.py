@@ -133,12 +133,7 @@ print("validity of the fitted scene:", report["validity"]["ok"], report["validit
 # %%
 scene = jaxrod.load_scene(os.path.join(out_dir, "fit.toml"))
 sim = jaxrod.simulate(scene, s=target.s, t=target.t, throw=False)
-r_fit = np.asarray(sim.r)
-if not report["fit_toml"]["base_angle_in_toml"]:
-    # this version's scene loader has no `base_angle` key yet: apply the fitted rotation here
-    a = report["fitted"]["base_angle"]["value"]
-    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    r_fit = r_fit @ rot.T
+r_fit = np.asarray(sim.r)  # fit.toml holds the fitted base angle ([solve] base_angle)
 err = np.linalg.norm(r_fit - target.centerline, axis=-1)
 print(
     f"RMS over all points and frames: {np.sqrt(np.mean(err**2)):.3g} µm "

@@ -138,7 +138,8 @@ def test_large_but_finite_growth_is_not_trusted():
                      youngs_modulus=ref.E)
     scene = jaxrod.Scene(rod, jaxrod.Drive(ref.P, [jaxrod.Mode(ref.M, ref.GAMMA, ref.DELTA)]))
     # fixed panels: the automatic refinement would recompile for each doubling of the panels
-    res = jaxrod.simulate(scene, scheme="prefix", s=S, t=T, throw=False, quad_panels=3)
+    scheme = jaxrod.Prefix(quadrature=jaxrod.GaussPanels(12, 3))
+    res = jaxrod.simulate(scene, scheme, s=S, t=T, throw=False)
     # the exact amplitude of each frozen prefix: |a1 cos + a2 sin| <= sqrt(a1^2 + a2^2)
     rod_ref = ref.exponential_rod(ref.L, 1.0, -0.5, ref.RHO, ref.E)
     envelope = 0.0

@@ -7,20 +7,12 @@ asks for b, theta and r to ~1e-10: b and theta are held to 1e-10 of their scale 
 r to 1e-10 L (r from adaptive quadrature of the exact theta, accurate to ~1e-13).
 """
 
-import inspect
-
-import diffrax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 import reference as ref
 
 import jaxrod
-from jaxrod import _ode, _simulate
-
-# the tolerances simulate uses by default (float64)
-RTOL, ATOL = _simulate.default_tolerances(jnp.float64)
-MAX_STEPS = inspect.signature(jaxrod.simulate).parameters["max_steps"].default
 
 S = np.linspace(0.0, ref.L, ref.N_POINTS)
 T = np.linspace(0.0, ref.T_END, ref.N_FRAMES)
@@ -99,10 +91,7 @@ def test_fundamental_matrix_continuous_is_closed_form():
     """
     rod = _uniform_scene().rod
     omega = jnp.asarray([ref.M * ref.P])
-    phi, ok, _ = _ode.continuous_fundamental(
-        rod, omega, jnp.asarray(S), solver=diffrax.Dopri8(), rtol=RTOL,
-        atol=ATOL, max_steps=MAX_STEPS,
-        adjoint=diffrax.RecursiveCheckpointAdjoint())
+    phi, ok, _ = jaxrod.Continuous().fundamental(rod, omega, jnp.asarray(S))
     assert bool(ok)
     want = _closed_form_phi(S)
     got = np.asarray(phi)[:, 0]
@@ -117,8 +106,7 @@ def test_fundamental_matrix_prefix_is_closed_form():
     rod = _uniform_scene().rod
     omega = jnp.asarray([ref.M * ref.P])
     pts = jnp.asarray(S[1:])
-    c0, c2, c3 = _ode.frozen_operator(rod, omega, pts)
-    phi = _ode.prefix_fundamental_expm(c0, c2, c3, pts[:, None], rod.length)  # (N, 1, 1, 4, 4)
+    phi = jaxrod.Prefix().propagator(rod, omega, pts, pts[:, None])  # (N, 1, 1, 4, 4)
     got = np.asarray(phi)[:, 0, 0]
     want = _closed_form_phi(S[1:])
     for ic in (ref.GAMMA3, ref.DELTA3):

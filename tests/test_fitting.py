@@ -109,8 +109,8 @@ def test_nondimensionalisation_is_exact():
         )
         prob = _problem.Problem(
             base_scene=base,
-            s_nd=tuple(map(float, S / L)),
-            t_nd=tuple(map(float, T * W0)),
+            s_nd=jnp.asarray(S / L),
+            t_nd=jnp.asarray(T * W0),
             data=jnp.zeros((12, 21, 2)),
             weights=jnp.ones((12, 21)) / 252,
             base_nd=jnp.asarray([0.3, -0.2]) / L,

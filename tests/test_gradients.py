@@ -15,7 +15,7 @@ structure groups use scale = 0.05 |p0| (truncation ~1e-7), P uses 0.05 P (theta 
 cos(mPt), mPt up to 15), the linear-ish groups (gamma, delta, BVP values, base) max(|p0|, 1).
 Tolerance 1e-6 (jax's own default is 1e-5).
 
-Forward mode through diffrax needs `adjoint=diffrax.ForwardMode()` (documented in `simulate`);
+Forward mode through diffrax needs `jaxrod.Continuous(adjoint=diffrax.ForwardMode())`;
 reverse mode uses the default `RecursiveCheckpointAdjoint`.
 """
 
@@ -54,12 +54,11 @@ def _scene(x):
     return jaxrod.Scene(rod, jaxrod.Drive(x[17], [ivp, bvp_mode]), base=x[18:20])
 
 
-def _make(scheme, adjoint):
+def _make(scheme):
     # one compiled primal returns the outputs and the validity report
     @jax.jit
     def g(x):
-        res = jaxrod.simulate(_scene(x), scheme=scheme, s=S, t=T, outputs=("r", "theta"),
-                              throw=False, adjoint=adjoint)
+        res = jaxrod.simulate(_scene(x), scheme, s=S, t=T, outputs=("r", "theta"), throw=False)
         return jnp.concatenate([res.r.ravel(), res.theta.ravel()]), res.validity
 
     return g
@@ -74,7 +73,8 @@ def _func(scheme, mode):
     forward = scheme == "continuous" and mode == "fwd"
     key = (scheme, forward)
     if key not in _FUNCS:
-        _FUNCS[key] = _make(scheme, diffrax.ForwardMode() if forward else None)
+        obj = jaxrod.Continuous(adjoint=diffrax.ForwardMode()) if forward else scheme
+        _FUNCS[key] = _make(obj)
     return _FUNCS[key]
 
 

@@ -14,20 +14,15 @@ is amplified by ~1/h to ~1e-9. 1e-7 of the terms' magnitude leaves a 100x margin
 coefficient (e.g. a dropped B' term, checked below) gives a residual of order 1e-2.
 """
 
-import inspect
-
-import diffrax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 import reference as ref
 
 import jaxrod
-from jaxrod import _ode, _simulate
 
-# the tolerances simulate uses by default (float64)
-RTOL, ATOL = _simulate.default_tolerances(jnp.float64)
-MAX_STEPS = inspect.signature(jaxrod.simulate).parameters["max_steps"].default
+# the continuous scheme's ODE solve as `simulate` runs it (default solver and tolerances)
+CONTINUOUS = jaxrod.Continuous()
 
 H = 0.02
 STENCIL = np.arange(-4, 5) * H
@@ -80,10 +75,7 @@ def _ref_coeffs(points):
 @pytest.fixture(scope="module")
 def continuous_states():
     pts = (CENTRES[:, None] + STENCIL[None, :]).ravel()
-    phi, ok, _ = _ode.continuous_fundamental(
-        _core_rod(), jnp.asarray([W]), jnp.asarray(pts), solver=diffrax.Dopri8(),
-        rtol=RTOL, atol=ATOL,
-        max_steps=MAX_STEPS, adjoint=diffrax.RecursiveCheckpointAdjoint())
+    phi, ok, _ = CONTINUOUS.fundamental(_core_rod(), jnp.asarray([W]), jnp.asarray(pts))
     assert bool(ok)
     return np.asarray(phi)[:, 0].reshape(len(CENTRES), len(STENCIL), 4, 4)
 
@@ -104,10 +96,7 @@ def test_residual_detects_a_missing_bprime_term(continuous_states):
 def test_continuous_state_without_bprime_solves_the_reduced_ode():
     """b_prime="zero" solves (4.4) without the B' b''' term."""
     pts = (CENTRES[:, None] + STENCIL[None, :]).ravel()
-    phi, ok, _ = _ode.continuous_fundamental(
-        _core_rod("zero"), jnp.asarray([W]), jnp.asarray(pts), solver=diffrax.Dopri8(),
-        rtol=RTOL, atol=ATOL,
-        max_steps=MAX_STEPS, adjoint=diffrax.RecursiveCheckpointAdjoint())
+    phi, ok, _ = CONTINUOUS.fundamental(_core_rod("zero"), jnp.asarray([W]), jnp.asarray(pts))
     y = np.asarray(phi)[:, 0].reshape(len(CENTRES), len(STENCIL), 4, 4)
     chain, residual = _residuals(y, _ref_coeffs(CENTRES), drop_bprime=True)
     assert chain <= 1e-7 and residual <= 1e-7, (chain, residual)
@@ -117,11 +106,10 @@ def test_prefix_states_solve_the_frozen_ode():
     """Prefix i: constant coefficients frozen at s_i (reference values), on [0, s_i]."""
     prefixes = np.array([0.8, 1.5, 2.0])
     rod = _core_rod()
-    c0, c2, c3 = _ode.frozen_operator(rod, jnp.asarray([W]), jnp.asarray(prefixes))
     # stencils centred in the middle and near the end of each prefix
     centres = np.stack([0.5 * prefixes, prefixes - 4 * H], axis=1)  # (3, 2)
     sigma = (centres[:, :, None] + STENCIL[None, None, :]).reshape(len(prefixes), -1)
-    phi = _ode.prefix_fundamental_expm(c0, c2, c3, jnp.asarray(sigma), rod.length)
+    phi = jaxrod.Prefix().propagator(rod, jnp.asarray([W]), prefixes, sigma)
     y = np.asarray(phi)[:, :, 0].reshape(len(prefixes), 2, len(STENCIL), 4, 4)
     for i, si in enumerate(prefixes):
         frozen = _ref_coeffs([si])[0]

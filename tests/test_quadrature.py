@@ -34,6 +34,11 @@ def _scene():
     return jaxrod.Scene(rod, jaxrod.Drive(ref.P, [jaxrod.Mode(ref.M, ref.GAMMA, ref.DELTA)]))
 
 
+def _scheme(name, nodes, panels):
+    rule = jaxrod.GaussPanels(nodes, panels)
+    return jaxrod.Continuous(quadrature=rule) if name == "continuous" else jaxrod.Prefix(rule)
+
+
 @pytest.mark.parametrize("scheme", list(CASES))
 def test_quadrature_convergence_order(scheme):
     nodes, panels, s = CASES[scheme]
@@ -43,8 +48,7 @@ def test_quadrature_convergence_order(scheme):
     errors, estimates = [], []
     for p in panels:
         # coarse rules are deliberately unresolved: throw=False, and the estimate must say so
-        res = jaxrod.simulate(_scene(), scheme=scheme, s=s, t=T, quad_nodes=nodes, quad_panels=p,
-                              throw=False)
+        res = jaxrod.simulate(_scene(), _scheme(scheme, nodes, p), s=s, t=T, throw=False)
         assert res.validity.quad_panels == p and res.validity.quad_nodes == nodes
         errors.append(np.max(np.abs(np.asarray(res.r) - want.r)))
         estimates.append(float(res.validity.quad_error))
@@ -55,12 +59,10 @@ def test_quadrature_convergence_order(scheme):
     assert abs(slope + order) <= 0.5, (slope, errors)
     assert np.all(errors[1:] <= 1.5 * estimates[1:]), (errors, estimates)
     # the coarsest rule (error >> quad_tol) is reported as unresolved
-    res = jaxrod.simulate(_scene(), scheme=scheme, s=s, t=T, quad_nodes=nodes,
-                          quad_panels=panels[0], throw=False)
+    res = jaxrod.simulate(_scene(), _scheme(scheme, nodes, panels[0]), s=s, t=T, throw=False)
     assert not bool(res.validity.quad_ok) and not bool(res.validity.ok)
     with pytest.raises(jaxrod.SimulationError):
-        jaxrod.simulate(_scene(), scheme=scheme, s=s, t=T, quad_nodes=nodes,
-                        quad_panels=panels[0])
+        jaxrod.simulate(_scene(), _scheme(scheme, nodes, panels[0]), s=s, t=T)
 
 
 def test_error_estimate_covers_every_prefix():
@@ -79,8 +81,7 @@ def test_error_estimate_covers_every_prefix():
     s = np.linspace(ref.L / 40, ref.L, 40)
     # fixed panels (the automatic refinement recompiles per doubling): 3 panels of 8 nodes resolve
     # every prefix but the resonant one
-    res = jaxrod.simulate(scene, scheme="prefix", s=s, t=T, throw=False, quad_nodes=8,
-                          quad_panels=3)
+    res = jaxrod.simulate(scene, _scheme("prefix", 8, 3), s=s, t=T, throw=False)
     want = ref.reference_prefix(ref.exponential_rod(ref.L, 1.0, ref.TAPER, ref.RHO, ref.E), ref.P,
                                 [ref.RefMode(ref.M, bvp=appendix, bvp_sin=mixed)], s, T)
     err = np.max(np.abs(np.asarray(res.r) - want.r))

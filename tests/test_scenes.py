@@ -308,7 +308,8 @@ def test_every_preset_loads_and_runs(name):
     validity report is produced. The documented validity claims are checked at the presets' own
     resolution, in both schemes, by `test_documented_validity` (slow) and the figures notebook."""
     scene = load_scene(name, points=4, frames=2)
-    res = jaxrod.simulate(scene, throw=False, outputs=("tip",), quad_panels=1)
+    scheme = jaxrod.as_scheme(scene.settings.scheme).with_quadrature(panels=1)
+    res = jaxrod.simulate(scene, scheme, throw=False, outputs=("tip",))
     assert res.tip.shape == (2, 2)
     assert "validity:" in res.validity.report()
     assert res.scheme == read_scene(name).solve["scheme"]

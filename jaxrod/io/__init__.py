@@ -18,6 +18,8 @@ from ._scenes import dump_toml as dump_toml
 from ._scenes import list_presets as list_presets
 from ._scenes import load_scene as load_scene
 from ._scenes import preset_path as preset_path
+from ._scenes import profile_to_spec as profile_to_spec
 from ._scenes import read_scene as read_scene
+from ._scenes import scale_profile_spec as scale_profile_spec
 from ._scenes import scene_from_dict as scene_from_dict
 from ._scenes import scene_from_toml as scene_from_toml

@@ -29,6 +29,14 @@ from typing import Any
 
 import numpy as np
 
+from .._options import (
+    AMPLITUDES,
+    DEFAULT_FRAMES,
+    DEFAULT_POINTS,
+    DEFAULT_T_END,
+    SCHEMES,
+)
+from .._profiles import PROFILE_FAMILIES, AbstractProfile, profile_fields
 from ._expr import ExpressionError, parse_expression
 
 __all__ = [
@@ -42,12 +50,12 @@ __all__ = [
     "preset_path",
     "PRESET_DIR",
     "FAMILIES",
+    "profile_to_spec",
+    "scale_profile_spec",
 ]
 
 PRESET_DIR = Path(__file__).parent / "presets"
 
-SCHEMES = ("continuous", "prefix")
-AMPLITUDES = ("equation", "appendix")
 COMPARE_KINDS = ("constant-radius", "constant-density")
 COMPARE_VALUES = ("mean", "base", "tip")
 
@@ -61,29 +69,16 @@ _SECTIONS = {
 }
 _MODE_KEYS = ("m", "gamma", "delta", "bvp", "bvp_sin")
 _SOLVE_DEFAULTS = {
-    "scheme": "continuous",
-    "amplitude": "equation",
-    "points": 600,
-    "frames": 368,
-    "t_end": 5.0,
+    "scheme": SCHEMES[0],
+    "amplitude": AMPLITUDES[0],
+    "points": DEFAULT_POINTS,
+    "frames": DEFAULT_FRAMES,
+    "t_end": DEFAULT_T_END,
     "base": [0.0, 0.0],
 }
 
-
-def _families():
-    from .. import _profiles as p
-
-    return {
-        "constant": p.Constant,
-        "exponential": p.Exponential,
-        "sinusoidal": p.Sinusoidal,
-        "gaussian": p.Gaussian,
-        "polynomial": p.Polynomial,
-        "logspline": p.LogSpline,
-    }
-
-
-FAMILIES = ("constant", "exponential", "sinusoidal", "gaussian", "polynomial", "logspline")
+#: The profile families a scene file's `family = "..."` names (`jaxrod.PROFILE_FAMILIES`).
+FAMILIES = tuple(PROFILE_FAMILIES)
 
 
 class SceneError(ValueError):
@@ -199,8 +194,8 @@ def _profile(ctx: _Ctx, value, key: str, length: float | None):
                 f"{key}.family", f"a profile table needs `family` (one of {', '.join(FAMILIES)})"
             )
         family = ctx.choice(value["family"], f"{key}.family", FAMILIES)
-        cls = _families()[family]
-        fields = [f.name for f in dataclasses.fields(cls)]
+        cls = PROFILE_FAMILIES[family]
+        fields = [f.name for f in profile_fields(cls)]
         ctx.keys(value, ["family", *fields], key)
         out: dict[str, Any] = {"family": family}
         for name in fields:
@@ -225,7 +220,46 @@ def _profile(ctx: _Ctx, value, key: str, length: float | None):
 
 def _build_family(spec: dict):
     params = {k: v for k, v in spec.items() if k != "family"}
-    return _families()[spec["family"]](**params)
+    return PROFILE_FAMILIES[spec["family"]](**params)
+
+
+def profile_to_spec(profile):
+    """A profile as a scene-file value: a number (a `Constant`) or a family table.
+
+    The inverse of what the scene reader builds (`family` and fields from the profile's class);
+    a profile without a family (an arbitrary function) cannot be written and is a `ValueError`.
+
+    Example:
+        >>> import jaxrod, jaxrod.io
+        >>> jaxrod.io.profile_to_spec(jaxrod.Exponential(10.0, -2.8))
+        {'family': 'exponential', 'scale': 10.0, 'rate': -2.8, 'offset': 0.0}
+    """
+    if not isinstance(profile, AbstractProfile):
+        return float(profile)
+    family = type(profile).family
+    if family is None or PROFILE_FAMILIES.get(family) is not type(profile):
+        raise ValueError(
+            f"a {type(profile).__name__} profile has no family and cannot be written to a scene "
+            "file."
+        )
+    if family == "constant":
+        return float(profile.value)
+    out: dict[str, Any] = {"family": family}
+    for f in profile_fields(profile):
+        v = np.asarray(getattr(profile, f.name))
+        out[f.name] = [float(x) for x in v] if v.ndim else float(v)
+    return out
+
+
+def scale_profile_spec(spec, factor: float):
+    """A scene-file profile value multiplied by `factor` (a family table stays in its family)."""
+    if spec is None or factor == 1.0:
+        return spec
+    if isinstance(spec, (int, float)):
+        return float(spec) * factor
+    if isinstance(spec, str):
+        return f"({spec})*{factor!r}"
+    return profile_to_spec(_build_family(spec).scaled(factor))
 
 
 def _build_profile(spec):

@@ -1,0 +1,232 @@
+r"""The continuous scheme: the equation (4.4) as written, coefficients varying along $s$.
+
+One diffrax solve of the fundamental matrix $\Phi' = A(s)\Phi$ from 0 to $L$ per distinct $m$,
+saved at the output points and the quadrature nodes, serves $\gamma$, $\delta$ and any BVP. Every
+frame then costs one $\cos/\sin$ combination and the quadrature (2.11).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import ClassVar
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _drive, _ode, _quadrature
+from ._options import amplitude_factor, default_tolerances
+from ._quadrature import GaussPanels, GridRule
+from ._scheme import AbstractScheme, Evaluation, check_frames, structure_minimum
+from ._time import AbstractTimeEvaluation, Direct
+
+
+class Continuous(AbstractScheme):
+    r"""The equation as written: one ODE solve from 0 to $L$, coefficients varying along $s$.
+
+    Args:
+        solver: any diffrax solver (default `diffrax.Dopri8()`). The growing solutions of (4.4)
+            make the problem non-stiff but ill-conditioned, so an explicit high-order solver is the
+            better default; an implicit one such as `diffrax.Kvaerno5()` also works.
+        stepsize_controller: default `diffrax.PIDController(rtol, atol)` with rtol, atol =
+            1e-13, 1e-14 in float64 (1e-6, 1e-8 in float32).
+        adjoint: default `diffrax.RecursiveCheckpointAdjoint()`; use `diffrax.ForwardMode()` for
+            `jax.jacfwd`.
+        max_steps: the solver's step budget.
+        quadrature: `jaxrod.GaussPanels(nodes=3)` (panels between consecutive output points,
+            default) or `jaxrod.GridRule()` (on the output points themselves).
+        time: how frames are evaluated (default `jaxrod.Direct()`).
+
+    Example:
+        >>> import diffrax, jaxrod
+        >>> scheme = jaxrod.Continuous(solver=diffrax.Tsit5(),
+        ...                            quadrature=jaxrod.GaussPanels(nodes=4, panels=2))
+    """
+
+    solver: diffrax.AbstractSolver = diffrax.Dopri8()
+    stepsize_controller: diffrax.AbstractStepSizeController | None = None
+    adjoint: diffrax.AbstractAdjoint = diffrax.RecursiveCheckpointAdjoint()
+    max_steps: int = eqx.field(static=True, default=16384)
+    quadrature: GaussPanels | GridRule = GaussPanels(nodes=3)
+    time: AbstractTimeEvaluation = Direct()
+
+    name: ClassVar[str] = "continuous"
+
+    def __check_init__(self):
+        if not isinstance(self.quadrature, (GaussPanels, GridRule)):
+            raise ValueError(
+                "`quadrature` must be a jaxrod.GaussPanels or jaxrod.GridRule, got "
+                f"{self.quadrature!r}."
+            )
+        if not (isinstance(self.max_steps, (int, np.integer)) and self.max_steps >= 1):
+            raise ValueError(f"`max_steps` must be an integer >= 1, got {self.max_steps!r}.")
+
+    def controller(self, dtype):
+        """The step-size controller (the dtype-aware default when none was given)."""
+        if self.stepsize_controller is not None:
+            return self.stepsize_controller
+        rtol, atol = default_tolerances(dtype)
+        return diffrax.PIDController(rtol=rtol, atol=atol)
+
+    def fundamental(self, rod, omega, save_s):
+        """$\\Phi$ at `save_s` for each of the angular frequencies `omega`: `(M, n, 4, 4)`, ok,
+        steps."""
+        return _ode.continuous_fundamental(
+            rod,
+            omega,
+            save_s,
+            solver=self.solver,
+            stepsize_controller=self.controller(save_s.dtype),
+            max_steps=self.max_steps,
+            adjoint=self.adjoint,
+        )
+
+    def prepared(self, scene, s, *, concrete):
+        q = self.quadrature
+        if isinstance(q, GaussPanels) and q.panels is None:
+            # about 256 panels along the rod in all, at least one per interval
+            n_int = max(int(s.shape[0]) - 1, 1)
+            panels = max(1, math.ceil(256 / n_int))
+            return dataclasses.replace(self, quadrature=GaussPanels(q.nodes, panels, q.tol))
+        return self
+
+    def evaluate(self, scene, s, t, *, outputs, amplitude) -> Evaluation:
+        rod, drive = scene.rod, scene.drive
+        dtype = s.dtype
+        table = _drive.ModeTable.of(drive)
+        omega, omega_modes, m_modes = _drive.frequencies(table, drive.P, dtype)
+        L = rod.length.astype(dtype)
+        n_out = s.shape[0]
+        need_r = "r" in outputs or "tip" in outputs
+        grid = isinstance(self.quadrature, GridRule)
+        if not need_r:
+            extra = []
+        elif grid:
+            extra = []  # the nodes are the output points themselves
+        else:
+            k, p = self.quadrature.nodes, self.quadrature.panels
+            edges = jnp.concatenate([jnp.zeros((1,), dtype), s, L[None]])  # (N+2,)
+            width = ((edges[1:] - edges[:-1]) / p)[:, None] * jnp.ones((1, p), dtype)  # (N+1, p)
+            left = edges[:-1, None] + width * jnp.arange(p, dtype=dtype)[None, :]
+            gx, gw = _quadrature.panel_nodes(left, width, k)  # (N+1, p, k)
+            kx = (
+                left[..., None]
+                + width[..., None]
+                * jnp.asarray(_quadrature.kronrod_unit(k)[0], dtype)[None, None, :]
+            )  # (N+1, p, k+1): Kronrod nodes, for the error estimate
+            extra = [gx.ravel(), kx.ravel()]
+        save = jnp.concatenate([s, *extra, L[None]])
+        phi, ode_ok, steps = self.fundamental(rod, omega, save)
+        phi_out, phi_end = phi[:n_out], phi[-1]
+        y0, cond = _drive.initial_states(drive, table, phi_end)  # (n_modes, 2, 4)
+
+        def coef_at(points, phi_p):
+            rho = jax.vmap(rod.density)(points)
+            f = amplitude_factor(
+                amplitude, omega_modes[None, :], m_modes[None, :], drive.P, rho[:, None]
+            )
+            return f[..., None] * _drive.rows(phi_p, table, y0, 2)  # (M, n_modes, 2)
+
+        theta_o, kappa_o = _output_coefficients(
+            rod, drive.P, s, phi_out, table, y0, omega_modes, m_modes, amplitude
+        )
+        trig = _drive.phases(t, omega_modes)
+        th0 = scene.base_angle.astype(dtype)
+        base = scene.base.astype(dtype)[None, None, :]
+        quad_err = time_err = jnp.zeros((), dtype)
+        r_out = tip = None
+        env_nodes = jnp.zeros((), dtype)
+        if need_r and grid:
+            # intervals [0, s_0], [s_j, s_j+1], [s_N-1, L] (the end ones of zero width when the
+            # outputs include 0 and L), stencils on the outputs
+            order, low = self.quadrature.order, self.quadrature.check_order
+            zero = jnp.zeros((), dtype)
+            w_hi = _quadrature.grid_weights(s, order, zero, L)
+            w_lo = _quadrature.grid_weights(s, low, zero, L)
+            coef_g = coef_at(s, phi_out)  # (N, k, 2)
+
+            def reduce(v):
+                return jnp.cumsum(_quadrature.grid_apply(v, w_hi, order), axis=-1)
+
+            dirs, th_max, time_err = self.time.directions(t, omega_modes, th0, coef_g, reduce)
+            r_all = base + dirs  # (T, N+1, 2): at s_0..s_N-1, then L
+            r_out, tip = r_all[:, :n_out], r_all[:, -1]
+            frames = check_frames(t.shape[0], _frame_max(th_max, trig, theta_o, th0))
+            th_c = th0 + _drive.theta_series(trig[frames], coef_g)  # (F, G)
+            cos_c, sin_c = jnp.cos(th_c), jnp.sin(th_c)
+            diff = [
+                _quadrature.grid_apply(v, w_hi, order) - _quadrature.grid_apply(v, w_lo, low)
+                for v in (cos_c, sin_c)
+            ]
+            quad_err = jnp.max(jnp.sum(_safe_hypot(*diff), axis=1))
+            env_nodes = jnp.max(_drive.envelope(coef_g))
+        elif need_r:
+            split = np.cumsum([n_out, gx.size, kx.size])
+            theta_g = coef_at(gx.ravel(), phi[split[0] : split[1]])  # (G, k, 2)
+            theta_k = coef_at(kx.ravel(), phi[split[1] : split[2]]).reshape(kx.shape + y0.shape[:2])
+            n_int = gx.shape[0]
+
+            def reduce(v):
+                v = v.reshape(v.shape[:-1] + (n_int, p, k))
+                w = gw[(None,) * (v.ndim - 3)]
+                return jnp.cumsum(jnp.sum(jnp.sum(w * v, axis=-1), axis=-1), axis=-1)
+
+            dirs, th_max, time_err = self.time.directions(t, omega_modes, th0, theta_g, reduce)
+            r_all = base + dirs  # at s_0..s_{N-1}, then L
+            r_out, tip = r_all[:, :n_out], r_all[:, -1]
+            frames = check_frames(t.shape[0], _frame_max(th_max, trig, theta_o, th0))
+            th_gc = th0 + _drive.theta_series(trig[frames], theta_g.reshape(gx.shape + (-1, 2)))
+            th_kc = th0 + _drive.theta_series(trig[frames], theta_k)
+            err = _quadrature.kronrod_error(th_gc, th_kc, width[None], k)
+            quad_err = jnp.max(jnp.sum(err, axis=(1, 2)))
+            env_nodes = jnp.max(_drive.envelope(theta_g))
+
+        env_t = jnp.maximum(jnp.max(_drive.envelope(theta_o)), env_nodes)
+        env_k = jnp.max(_drive.envelope(kappa_o))
+        return Evaluation(
+            r=r_out if "r" in outputs else None,
+            theta=th0 + _drive.theta_series(trig, theta_o) if "theta" in outputs else None,
+            kappa=_drive.theta_series(trig, kappa_o) if "kappa" in outputs else None,
+            tip=tip if "tip" in outputs else None,
+            quad_error=quad_err,
+            time_error=time_err,
+            max_abs_theta=env_t,
+            max_abs_kappa=env_k,
+            bvp_cond=cond,
+            ode_ok=ode_ok,
+            ode_steps=steps,
+            min_structure=structure_minimum(rod, save),
+        )
+
+
+def _frame_max(th_max, trig, theta_o, th0):
+    """Largest |θ| per frame: the time evaluation's, or (if it has none) at the outputs."""
+    if th_max is not None:
+        return th_max
+    return jnp.max(jnp.abs(th0 + _drive.theta_series(trig, theta_o)), axis=1)
+
+
+def _safe_hypot(x, y):
+    q = x**2 + y**2
+    pos = q > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, q, 1.0)), 0.0)
+
+
+def _output_coefficients(rod, P, s, phi_out, table, y0, omega_modes, m_modes, amplitude):
+    """θ and ∂sθ mode coefficients at the output points: `(N, k, 2)` each."""
+    rho_o, drho_o = jax.vmap(lambda x: jax.jvp(rod.density, (x,), (jnp.ones_like(x),)))(s)
+    b2o = _drive.rows(phi_out, table, y0, 2)
+    b3o = _drive.rows(phi_out, table, y0, 3)
+    rho_o, drho_o = rho_o[:, None, None], drho_o[:, None, None]
+    if amplitude == "equation":
+        w2 = (omega_modes**2)[None, :, None]
+        theta_o = -b2o / (w2 * rho_o)
+        kappa_o = -b3o / (w2 * rho_o) + b2o * drho_o / (w2 * rho_o**2)
+    else:
+        pm = (P**2 / m_modes**2)[None, :, None]
+        theta_o = -pm * rho_o * b2o
+        kappa_o = -pm * (drho_o * b2o + rho_o * b3o)
+    return theta_o, kappa_o

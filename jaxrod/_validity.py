@@ -1,0 +1,187 @@
+r"""What a result can be trusted for: the validity report every `jaxrod.simulate` result carries."""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float, Int
+
+
+class SimulationError(RuntimeError):
+    """A solve that overflowed, failed, or could not be resolved (see the validity report)."""
+
+
+class Validity(eqx.Module):
+    r"""What a result can be trusted for.
+
+    Attributes:
+        finite: every computed output and mode coefficient is finite.
+        ode_ok: the ODE solver reported success (always true for the exact matrix exponential).
+        ode_steps: the solver's step count (0 for the matrix exponential).
+        quad_error: estimated max error of $r$ from the quadrature (a higher-order rule on the
+            same panels, at the frames of largest $|\theta|$ and evenly spread frames).
+        quad_tol: the tolerance `quad_error` is held to.
+        bvp_cond: the largest condition number of a $4\times4$ BVP system (1 without BVP modes).
+        bvp_cond_limit: above this the BVP solution has too few correct digits.
+        max_abs_theta: $\max_{s,t}|\theta|$ (exact over all $t$ for a single mode; for several
+            modes the sum of their amplitudes, an upper bound).
+        max_abs_kappa: $\max_{s,t}|\partial_s\theta|$, likewise, at the output points.
+        kappa_limit: the small-curvature limit of the model (the seed's Section 6.3.1 says
+            $\kappa \gtrsim 20$ leaves it).
+        min_structure: the smallest of $R$, $\rho$, $B$ at every point the quadrature evaluated
+            (sampled, not proved: the scene reader proves positivity of expression profiles).
+        time_error: the error estimate of the time evaluation (0 for the direct evaluation).
+        quad_nodes, quad_panels, quadrature: the quadrature rule that was used.
+        refinements: how many times the panels were doubled to meet `quad_tol`.
+        time_evaluation: how $r$ was evaluated at the frames (`"direct"` or `"spectral"`).
+    """
+
+    finite: Bool[Array, ""]
+    ode_ok: Bool[Array, ""]
+    ode_steps: Int[Array, ""]
+    quad_error: Float[Array, ""]
+    quad_tol: Float[Array, ""]
+    bvp_cond: Float[Array, ""]
+    bvp_cond_limit: Float[Array, ""]
+    max_abs_theta: Float[Array, ""]
+    max_abs_kappa: Float[Array, ""]
+    kappa_limit: Float[Array, ""]
+    min_structure: Float[Array, ""]
+    time_error: Float[Array, ""]
+    quad_nodes: int = eqx.field(static=True)
+    quad_panels: int = eqx.field(static=True)
+    quadrature: str = eqx.field(static=True, default="gauss")
+    refinements: int = eqx.field(static=True, default=0)
+    time_evaluation: str = eqx.field(static=True, default="direct")
+
+    def _rule(self) -> str:
+        if self.quadrature == "grid":
+            return "8th-order rule on the output grid"
+        return f"{self.quad_panels} panel(s) x {self.quad_nodes} Gauss nodes"
+
+    @property
+    def quad_ok(self):
+        return self.quad_error <= self.quad_tol
+
+    @property
+    def time_ok(self):
+        """The time evaluation's own error (spectral truncation) is within `quad_tol` too."""
+        return self.time_error <= self.quad_tol
+
+    @property
+    def bvp_ok(self):
+        return self.bvp_cond <= self.bvp_cond_limit
+
+    @property
+    def structure_ok(self):
+        """$R$, $\\rho$, $B$ positive and finite at every evaluated point."""
+        return jnp.isfinite(self.min_structure) & (self.min_structure > 0)
+
+    @property
+    def ok(self):
+        """The numerics can be trusted: finite, solved, resolved, well-conditioned."""
+        return (
+            self.finite
+            & self.ode_ok
+            & self.quad_ok
+            & self.time_ok
+            & self.bvp_ok
+            & self.structure_ok
+        )
+
+    @property
+    def model_ok(self):
+        """`ok`, and the small-curvature assumption of the model holds."""
+        return self.ok & (self.max_abs_kappa <= self.kappa_limit)
+
+    def problems(self) -> list[str]:
+        """Human-readable list of what is wrong (empty when `model_ok`)."""
+        out = []
+        if not bool(self.finite):
+            out.append("non-finite values (overflow of the growing ODE solutions, or NaN)")
+        if not bool(self.ode_ok):
+            out.append("the ODE solver did not succeed (max_steps or step-size failure)")
+        if not bool(self.structure_ok):
+            out.append(
+                f"the rod's structure is not positive: min(R, rho, B) = "
+                f"{float(self.min_structure):.6g} at an evaluated point"
+            )
+        if not bool(self.quad_ok):
+            out.append(
+                f"quadrature unresolved: error estimate {float(self.quad_error):.3g} > tolerance "
+                f"{float(self.quad_tol):.3g} (theta turns too fast for {self._rule()})"
+            )
+        if not bool(self.time_ok):
+            out.append(
+                f"time evaluation unresolved: {self.time_evaluation} error estimate "
+                f"{float(self.time_error):.3g} > tolerance {float(self.quad_tol):.3g}"
+            )
+        if not bool(self.bvp_ok):
+            out.append(
+                f"ill-conditioned boundary-value system: cond {float(self.bvp_cond):.3g} > "
+                f"{float(self.bvp_cond_limit):.3g}"
+            )
+        if bool(self.max_abs_kappa > self.kappa_limit) or not math.isfinite(
+            float(self.max_abs_kappa)
+        ):
+            out.append(
+                f"outside the small-curvature model: max |kappa| = {float(self.max_abs_kappa):.3g}"
+                f" > {float(self.kappa_limit):.3g} (seed Section 6.3.1)"
+            )
+        return out
+
+    def as_dict(self) -> dict:
+        """Plain Python values, for JSON reports."""
+        d = {
+            name: (bool(v) if jnp.asarray(v).dtype == bool else float(v))
+            for name, v in [
+                ("ok", self.ok),
+                ("model_ok", self.model_ok),
+                ("finite", self.finite),
+                ("ode_ok", self.ode_ok),
+                ("quad_error", self.quad_error),
+                ("quad_tol", self.quad_tol),
+                ("bvp_cond", self.bvp_cond),
+                ("bvp_cond_limit", self.bvp_cond_limit),
+                ("max_abs_theta", self.max_abs_theta),
+                ("max_abs_kappa", self.max_abs_kappa),
+                ("kappa_limit", self.kappa_limit),
+                ("min_structure", self.min_structure),
+                ("time_error", self.time_error),
+            ]
+        }
+        d["ode_steps"] = int(self.ode_steps)
+        d["quad_nodes"] = self.quad_nodes
+        d["quad_panels"] = self.quad_panels
+        d["quadrature"] = self.quadrature
+        d["refinements"] = self.refinements
+        d["time_evaluation"] = self.time_evaluation
+        d["problems"] = self.problems()
+        return d
+
+    def report(self) -> str:
+        """A short multi-line summary."""
+        status = (
+            "valid"
+            if bool(self.model_ok)
+            else ("numerics ok, MODEL INVALID" if bool(self.ok) else "INVALID")
+        )
+        refined = f", {self.refinements} refinement(s)" if self.refinements else ""
+        time = (
+            f"; time evaluation {self.time_evaluation} (error {float(self.time_error):.3g})"
+            if self.time_evaluation != "direct"
+            else ""
+        )
+        lines = [
+            f"validity: {status}",
+            f"  max |theta| = {float(self.max_abs_theta):.4g} rad, max |kappa| = "
+            f"{float(self.max_abs_kappa):.4g} (limit {float(self.kappa_limit):.3g})",
+            f"  quadrature error estimate = {float(self.quad_error):.3g} (tol "
+            f"{float(self.quad_tol):.3g}; {self._rule()}{refined}){time}",
+            f"  ODE: {'ok' if bool(self.ode_ok) else 'FAILED'} ({int(self.ode_steps)} steps); "
+            f"finite: {bool(self.finite)}; BVP cond = {float(self.bvp_cond):.3g}",
+        ]
+        lines += [f"  problem: {p}" for p in self.problems()]
+        return "\n".join(lines)
