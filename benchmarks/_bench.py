@@ -1,13 +1,15 @@
-"""Shared helpers for the benchmark scripts: x64, timing, errors against the reference, caching."""
+"""Shared helpers for the benchmark scripts: x64, timing, errors against the reference, caching,
+JSONL results, and the conversion of a reference `SceneSpec` to a `jaxrod.Scene` (the one place
+where the benchmarks' scene descriptions meet jaxrod)."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
 import pathlib
 import statistics
-import sys
 import time
 from typing import Any, NamedTuple
 
@@ -15,15 +17,15 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-try:  # run from a checkout without installing: put the repository root on the path
-    import jaxrod  # noqa: F401
-except ModuleNotFoundError:
-    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
-
+import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-import reference  # noqa: E402
+
+import jaxrod  # noqa: E402
+
+from . import reference  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
+ROOT = HERE.parent  # the repository root (the `-m benchmarks.x` working directory)
 CACHE = HERE / "_cache"
 RESULTS = HERE / "results"
 
@@ -78,6 +80,9 @@ def _key(spec, scheme, amplitude, s, t, extra=""):
     return f"{spec.name}_{scheme}_{amplitude}_{len(s)}x{len(t)}_{h.hexdigest()[:10]}"
 
 
+_ARRAYS = ("s", "t", "r", "theta", "err_est", "kappa", "b", "bvp_cond")
+
+
 def cached_reference(
     spec, scheme, s=None, t=None, amplitude="equation", **kw
 ) -> reference.Reference:
@@ -91,24 +96,13 @@ def cached_reference(
     if path.exists():
         z = np.load(path, allow_pickle=False)
         meta = json.loads(str(z["meta"]))
-        return reference.Reference(
-            scheme,
-            z["s"],
-            z["t"],
-            z["r"],
-            z["theta"],
-            z["err"],
-            meta["ok"],
-            meta["reason"],
-            meta["info"],
-            meta["seconds"],
-        )
+        arrays = {k: (z[k] if k in z.files else None) for k in _ARRAYS}
+        return reference.Reference(scheme=scheme, **arrays, **meta)
     ref = reference.reference(spec, scheme, s, t, amplitude=amplitude, **kw)
     meta = dict(ok=bool(ref.ok), reason=ref.reason, info=_jsonable(ref.info), seconds=ref.seconds)
+    arrays = {k: getattr(ref, k) for k in _ARRAYS if getattr(ref, k) is not None}
     tmp = path.with_suffix(".tmp.npz")
-    np.savez(
-        tmp, s=ref.s, t=ref.t, r=ref.r, theta=ref.theta, err=ref.err_est, meta=json.dumps(meta)
-    )
+    np.savez(tmp, meta=json.dumps(meta), **arrays)
     os.replace(tmp, path)
     return ref
 
@@ -120,6 +114,21 @@ def _jsonable(d):
             v = v.item()
         out[k] = v
     return out
+
+
+def write_jsonl(path, records):
+    """One JSON object per line (compact, diff-friendly); written atomically."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".tmp-{path.name}")
+    tmp.write_text("".join(json.dumps(r, default=str) + "\n" for r in records))
+    os.replace(tmp, path)
+
+
+def read_jsonl(path):
+    """The records of a JSONL file."""
+    lines = pathlib.Path(path).read_text().splitlines()
+    return [json.loads(line) for line in lines if line.strip()]
 
 
 def md_table(rows, headers):
@@ -151,3 +160,69 @@ def machine_note():
         f"jax {jax.__version__} ({jax.default_backend()}), float64; load average "
         f"{' '.join(f'{x:.1f}' for x in os.getloadavg())} at start (shared machine)"
     )
+
+
+# ------------------------------------------------------------------------------------------------
+# Conversion to jaxrod (only here; the reference and the seed baseline never import jaxrod)
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class _JnpCallable:
+    """prof(s, jax.numpy) as a hashable callable (equal specs -> equal static fn -> no retrace)."""
+
+    prof: Any
+
+    def __call__(self, s):
+        return self.prof(s, jnp)
+
+
+def _jax_profile(prof):
+    """Parametric profiles map onto jaxrod's (array leaves: changing a number does not retrace)."""
+    if isinstance(prof, reference.Constant):
+        return jaxrod.Constant(prof.value)
+    if isinstance(prof, reference.Exponential):
+        return jaxrod.Exponential(scale=prof.scale, rate=prof.rate)
+    if isinstance(prof, reference.Sinusoidal):
+        return jaxrod.Sinusoidal(prof.amp, prof.freq, phase=prof.phase, offset=prof.offset)
+    return jaxrod.Function(_JnpCallable(prof))
+
+
+def to_jaxrod(
+    spec: reference.SceneSpec,
+    *,
+    scheme: str = "continuous",
+    amplitude: str = "equation",
+    **settings,
+) -> jaxrod.Scene:
+    """Build the jaxrod.Scene for a spec (array leaves as float64 jnp arrays, so that changing a
+    number does not retrace a jitted function)."""
+    f64 = lambda x: jnp.asarray(x, dtype=jnp.float64)  # noqa: E731
+    if isinstance(spec.b_prime, str):
+        b_prime = spec.b_prime
+    else:
+        b_prime = jaxrod.Function(_JnpCallable(spec.b_prime))
+    density = _jax_profile(spec.density) if callable(spec.density) else f64(spec.density)
+    rod = jaxrod.Rod(
+        length=f64(spec.length),
+        radius=_jax_profile(spec.radius),
+        density=density,
+        youngs_modulus=f64(spec.youngs_modulus),
+        stiffness=None if spec.stiffness is None else _jax_profile(spec.stiffness),
+        b_prime=b_prime,
+    )
+    modes = []
+    for md in spec.modes:
+        if md.is_bvp:
+            kw = {}
+            if md.bvp_sin is not None:
+                kw["bvp_sin"] = jaxrod.BVP(md.bvp_sin)
+            modes.append(jaxrod.Mode(m=f64(md.m), bvp=jaxrod.BVP(md.bvp), **kw))
+        else:
+            modes.append(jaxrod.Mode(m=f64(md.m), gamma=f64(md.gamma), delta=f64(md.delta)))
+    drive = jaxrod.Drive(P=f64(spec.P), modes=tuple(modes))
+    st = dict(
+        scheme=scheme, amplitude=amplitude, points=spec.points, frames=spec.frames, t_end=spec.t_end
+    )
+    st.update(settings)
+    return jaxrod.Scene(rod=rod, drive=drive, base=f64(spec.base), settings=jaxrod.Settings(**st))

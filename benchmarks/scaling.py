@@ -7,26 +7,32 @@ public call chose), so they show how the work scales; the public ``simulate`` ad
 assignment for the compiled program (arguments + outputs + temporaries, from
 ``compiled.memory_analysis()``); transcendental counts come from ``compiled.cost_analysis()``.
 
-Writes benchmarks/results/scaling.{md,json,png}::
+Writes benchmarks/results/scaling.{md,jsonl,png} (one JSON record per table row, `table` naming
+the table)::
 
-    python benchmarks/scaling.py
+    python -m benchmarks.scaling
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import pathlib
+import sys
 import time
 
-import _bench
+if not __package__:  # `python benchmarks/scaling.py`: import the package, not loose files
+    sys.path[0] = str(pathlib.Path(__file__).resolve().parents[1])
+
 import equinox as eqx
 import jax
 import numpy as np
-import scenes
 
 import jaxrod
+from benchmarks import _bench, scenes
 
 BASE = "appendix_literal"  # valid in both schemes
+PROFILE_HEADERS = ["part", "ms", "note"]
+SKIP_HEADERS = ["check", "scheme", "case", "ms", "evidence"]
 
 
 def compiled_run(sc, scheme, s, t, outputs=("r",), **kw):
@@ -58,7 +64,7 @@ def measure(
     spec, scheme, points=None, frames=None, outputs=("r",), repeats=5, with_error=True, **kw
 ):
     spec = spec.with_(points=points or spec.points, frames=frames or spec.frames)
-    sc = scenes.to_jaxrod(spec)
+    sc = _bench.to_jaxrod(spec)
     s, t = spec.s_default(), spec.t_default()
     compiled, dyn, panels, compile_s, probe = compiled_run(sc, scheme, s, t, outputs, **kw)
     _, warm, samples, out, _ = _bench.timed(lambda: compiled(dyn), repeats)
@@ -132,7 +138,7 @@ def scaling(quick=False):
 def where_time_goes(spec_name="appendix", scheme="continuous"):
     """Break one seed-size run down: host overhead, ODE, theta, quadrature."""
     spec = scenes.get(spec_name)
-    sc = scenes.to_jaxrod(spec)
+    sc = _bench.to_jaxrod(spec)
     s, t = spec.s_default(), spec.t_default()
     rows = []
     _, pub, _, _, _ = _bench.timed(lambda: jaxrod.simulate(sc, scheme=scheme, throw=False).r)
@@ -175,7 +181,7 @@ def skip_checks():
     """Measurements for "skip what a scene doesn't need"."""
     out = []
     spec = scenes.get(BASE)
-    sc = scenes.to_jaxrod(spec)
+    sc = _bench.to_jaxrod(spec)
     s = spec.s_default()
     # 1. the ODE is solved once per scene, not per frame: ODE steps and time against frames
     for scheme in ("continuous", "prefix"):
@@ -214,7 +220,7 @@ def skip_checks():
             )
     # 3. constant coefficients: does a uniform rod take the closed form (no ODE steps)?
     u = scenes.get("uniform")
-    usc = scenes.to_jaxrod(u)
+    usc = _bench.to_jaxrod(u)
     for scheme in ("continuous", "prefix"):
         _, w, _, r, _ = _bench.timed(lambda: jaxrod.simulate(usc, scheme=scheme, throw=False), 3)
         ref = _bench.cached_reference(u, scheme)
@@ -330,23 +336,24 @@ def main(argv=None):
             ],
         ),
         "\n## where the time goes: appendix, continuous (seed size)\n",
-        _bench.md_table(prof_c, ["part", "ms", "note"]),
+        _bench.md_table(prof_c, PROFILE_HEADERS),
         "\n## where the time goes: appendix_literal, prefix (seed size)\n",
-        _bench.md_table(prof_p, ["part", "ms", "note"]),
+        _bench.md_table(prof_p, PROFILE_HEADERS),
         "\n## skip what a scene doesn't need\n",
-        _bench.md_table(skips, ["check", "scheme", "case", "ms", "evidence"]),
+        _bench.md_table(skips, SKIP_HEADERS),
         f"\nMachine: {_bench.machine_note()}. Wall time {time.perf_counter() - t0:.0f} s.\n",
     ]
     text = "\n".join(md)
     _bench.RESULTS.mkdir(exist_ok=True)
     (_bench.RESULTS / "scaling.md").write_text(text)
-    (_bench.RESULTS / "scaling.json").write_text(
-        json.dumps(
-            dict(rows=rows, profile_continuous=prof_c, profile_prefix=prof_p, skips=skips),
-            indent=1,
-            default=str,
-        )
-    )
+    records = [dict(table="scaling", **r) for r in rows]
+    for table, part, headers in (
+        ("profile_continuous", prof_c, PROFILE_HEADERS),
+        ("profile_prefix", prof_p, PROFILE_HEADERS),
+        ("skips", skips, SKIP_HEADERS),
+    ):
+        records += [dict(table=table, **dict(zip(headers, row, strict=True))) for row in part]
+    _bench.write_jsonl(_bench.RESULTS / "scaling.jsonl", records)
     plot(rows, _bench.RESULTS / "scaling.png")
     print(text)
 

@@ -33,9 +33,13 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import pathlib
 import sys
 import time
 import warnings
+
+if not __package__:  # `python benchmarks/seed_baseline.py`: import the package, not loose files
+    sys.path[0] = str(pathlib.Path(__file__).resolve().parents[1])
 
 import numpy as np
 import scipy.integrate
@@ -179,7 +183,7 @@ def imgsoln(
 
 
 def seed_args(spec):
-    """The seed's positional arguments for a benchmarks.scenes.SceneSpec (single mode)."""
+    """The seed's positional arguments for a benchmarks.reference.SceneSpec (single mode)."""
     if len(spec.modes) != 1:
         raise ValueError(f"the seed handles one mode, the scene has {len(spec.modes)}")
     md = spec.modes[0]
@@ -236,8 +240,7 @@ def spread_frames(frames, k):
 
 
 def main(argv=None):
-    import reference
-    import scenes
+    from benchmarks import reference, scenes
 
     ap = argparse.ArgumentParser(description="Time the seed's A.1 algorithm and score it")
     ap.add_argument("--scene", default="appendix")

@@ -3,7 +3,7 @@
 A grid over Young's modulus E (1e2 ... 1e10), radius scale R0, taper rate c (R = R0 e^{c s}),
 length L, number of output points, both schemes, initial-value (IVP) and boundary-value (BVP)
 modes. Each jaxrod result (``simulate(..., throw=False)``) is classified against the independent
-reference (benchmarks/reference.py, same scheme):
+reference (benchmarks/reference/, same scheme):
 
 * ``valid``       -- validity.ok and max|r - r_ref|/L <= TOL (1e-6; jaxrod's own quadrature
   tolerance is 1e-8 L, rows above it are counted separately as ``valid_loose``)
@@ -19,10 +19,11 @@ reference (benchmarks/reference.py, same scheme):
 The seed's algorithm (seed_baseline.py, prefix scheme only) is scored on the same grid: it never
 reports anything, so every finite answer off by more than TOL is silently wrong.
 
-Writes benchmarks/results/stability.{md,json,png}::
+Writes benchmarks/results/stability.{md,jsonl,png} (one JSON record per grid cell and method)::
 
-    python benchmarks/stability.py           # full grid (~4-6 min on 2 cores, references cached)
-    python benchmarks/stability.py --quick   # a corner of it
+    python -m benchmarks.stability           # full grid (~10 min on 2 cores, empty cache)
+    python -m benchmarks.stability --quick   # a corner of it
+    python -m benchmarks.stability --replot  # the tables and the plot from the JSONL
 """
 
 from __future__ import annotations
@@ -30,17 +31,18 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import itertools
-import json
+import pathlib
+import sys
 import time
 import warnings
 
-import _bench
+if not __package__:  # `python benchmarks/stability.py`: import the package, not loose files
+    sys.path[0] = str(pathlib.Path(__file__).resolve().parents[1])
+
 import numpy as np
-import reference
-import scenes
-import seed_baseline
 
 import jaxrod
+from benchmarks import _bench, reference, scenes, seed_baseline
 
 TOL = 1e-6  # max |r - r_ref| / L above which a result returned as valid counts as wrong
 CORE_QUAD_TOL = 1e-8
@@ -63,16 +65,16 @@ class Rod:
     rate: float
     L: float
 
-    def spec(self, bvp: bool) -> scenes.SceneSpec:
+    def spec(self, bvp: bool) -> reference.SceneSpec:
         mode = (
-            scenes.ModeSpec(5.0, bvp=BVP20)
+            reference.ModeSpec(5.0, bvp=BVP20)
             if bvp
-            else scenes.ModeSpec(5.0, gamma=GAMMA, delta=DELTA)
+            else reference.ModeSpec(5.0, gamma=GAMMA, delta=DELTA)
         )
-        return scenes.SceneSpec(
+        return reference.SceneSpec(
             name=f"grid_E{self.E:.0e}_R{self.R0}_c{self.rate}_L{self.L}_{'bvp' if bvp else 'ivp'}",
             length=self.L,
-            radius=scenes.Exponential(self.R0, self.rate),
+            radius=reference.Exponential(self.R0, self.rate),
             youngs_modulus=self.E,
             P=1.0,
             density=1.5,
@@ -82,7 +84,7 @@ class Rod:
         )
 
     def sperm(self):
-        sp = scenes.sperm_number(self.spec(False))
+        sp = reference.sperm_number(self.spec(False))
         return float(sp.min()), float(sp.max())
 
 
@@ -104,9 +106,7 @@ def classify(res, exc, ref, L, s_idx):
         return dict(cat="error", msg=f"{type(exc).__name__}: {exc}"[:160])
     v = res.validity
     ok, model_ok = bool(v.ok), bool(v.model_ok)
-    sub = reference.Reference(
-        ref.scheme, ref.s[s_idx], ref.t, ref.r[:, s_idx], ref.theta[:, s_idx], ref.err_est[s_idx]
-    )
+    sub = ref.at(s_idx)
     resolved = np.isfinite(sub.r).all() and np.all(sub.err_est <= TOL / 10 * L)
     err = _bench.max_rel_error(res.r, sub, L) if resolved else float("nan")
     th_ref = sub.theta
@@ -158,7 +158,7 @@ def classify_seed(r_seed, info, exc, ref, L, s_idx, frame_idx):
 
 
 def run_jaxrod(spec, scheme, s, t, **kw):
-    sc = scenes.to_jaxrod(spec)
+    sc = _bench.to_jaxrod(spec)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -176,6 +176,7 @@ def run(quick=False, with_seed=True, out_prefix="stability"):
         for bvp in (False, True):
             spec = rod.spec(bvp)
             s64, t = spec.s_default(), spec.t_default()
+            cell = dict(E=rod.E, R0=rod.R0, rate=rod.rate, L=rod.L, bvp=bvp)
             for scheme in ("continuous", "prefix"):
                 ref = _bench.cached_reference(spec, scheme, s64, t)
                 for pts in POINTS:
@@ -183,11 +184,7 @@ def run(quick=False, with_seed=True, out_prefix="stability"):
                     res, exc = run_jaxrod(spec, scheme, s64[s_idx], t)
                     c = classify(res, exc, ref, rod.L, s_idx)
                     c.update(
-                        E=rod.E,
-                        R0=rod.R0,
-                        rate=rod.rate,
-                        L=rod.L,
-                        bvp=bvp,
+                        cell,
                         scheme=scheme,
                         points=pts,
                         who="jaxrod",
@@ -216,11 +213,7 @@ def run(quick=False, with_seed=True, out_prefix="stability"):
                     except Exception as e:  # noqa: BLE001
                         c = classify_seed(None, {}, e, ref, rod.L, s_idx, frame_idx)
                     c.update(
-                        E=rod.E,
-                        R0=rod.R0,
-                        rate=rod.rate,
-                        L=rod.L,
-                        bvp=bvp,
+                        cell,
                         scheme="prefix",
                         points=pts,
                         who="seed",
@@ -320,7 +313,7 @@ def report(rows, elapsed, out_prefix):
     text = "\n".join(md)
     _bench.RESULTS.mkdir(exist_ok=True)
     (_bench.RESULTS / f"{out_prefix}.md").write_text(text)
-    (_bench.RESULTS / f"{out_prefix}.json").write_text(json.dumps(rows, indent=0, default=str))
+    _bench.write_jsonl(_bench.RESULTS / f"{out_prefix}.jsonl", rows)
     plot(rows, _bench.RESULTS / f"{out_prefix}.png")
     print(text)
 
@@ -439,11 +432,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--no-seed", action="store_true")
-    ap.add_argument("--replot", action="store_true", help="redo the tables/plot from the JSON")
+    ap.add_argument("--replot", action="store_true", help="redo the tables/plot from the JSONL")
     a = ap.parse_args(argv)
     if a.replot:
         prefix = "stability_quick" if a.quick else "stability"
-        rows = json.loads((_bench.RESULTS / f"{prefix}.json").read_text())
+        rows = _bench.read_jsonl(_bench.RESULTS / f"{prefix}.jsonl")
         elapsed = float(
             (_bench.RESULTS / f"{prefix}.md").read_text().split("Grid wall time ")[1].split(" s")[0]
         )

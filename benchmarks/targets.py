@@ -7,16 +7,16 @@
 4. reverse-mode gradient of a tip-path loss <= 5x the forward time
 5. ``python -m jaxrod_cli simulate PRESET`` <= 5 s from a cold start with JAX's persistent cache
 
-1-3 are read from benchmarks/results/work_precision.json (run work_precision.py first); 4-5 are
-measured here. Writes benchmarks/results/targets.md::
+1-3 are read from benchmarks/results/work_precision.jsonl (run work_precision first); 4-5 are
+measured here. Writes benchmarks/results/targets.{md,jsonl}::
 
-    python benchmarks/targets.py
+    python -m benchmarks.targets
+    python -m benchmarks.targets --skip-cli
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import pathlib
 import subprocess
@@ -24,14 +24,16 @@ import sys
 import tempfile
 import time
 
-import _bench
+if not __package__:  # `python benchmarks/targets.py`: import the package, not loose files
+    sys.path[0] = str(pathlib.Path(__file__).resolve().parents[1])
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scenes
 
 import jaxrod
+from benchmarks import _bench, scenes
 
 
 def best_at(records, scene, scheme, max_err):
@@ -145,7 +147,7 @@ def speed_targets(records):
 def gradient_target(name="appendix", scheme="continuous", repeats=7):
     """Forward and reverse-mode gradient of L(scene) = mean_t |tip(t) - tip_target(t)|^2."""
     spec = scenes.get(name)
-    sc = scenes.to_jaxrod(spec)
+    sc = _bench.to_jaxrod(spec)
     s, t = spec.s_default(), spec.t_default()
     probe = jaxrod.simulate(sc, scheme=scheme, s=s, t=t, outputs=("tip",), throw=False)
     panels = int(probe.validity.quad_panels)
@@ -243,11 +245,11 @@ def main(argv=None):
     ap.add_argument("--skip-cli", action="store_true")
     a = ap.parse_args(argv)
     md = []
-    wp = _bench.RESULTS / "work_precision.json"
+    wp = _bench.RESULTS / "work_precision.jsonl"
     if wp.exists():
-        rows = speed_targets(json.loads(wp.read_text()))
+        rows = speed_targets(_bench.read_jsonl(wp))
         md += [
-            "## speed and accuracy targets (from results/work_precision.json)\n",
+            "## speed and accuracy targets (from results/work_precision.jsonl)\n",
             _bench.md_table(
                 rows,
                 [
@@ -323,9 +325,10 @@ def main(argv=None):
     text = "\n".join(md)
     _bench.RESULTS.mkdir(exist_ok=True)
     (_bench.RESULTS / "targets.md").write_text(text)
-    (_bench.RESULTS / "targets.json").write_text(
-        json.dumps(dict(gradients=grads, cli=None if a.skip_cli else cli), indent=1, default=str)
-    )
+    records = [dict(target="gradient", **g) for g in grads]
+    if not a.skip_cli:
+        records.append(dict(target="cli", **cli))
+    _bench.write_jsonl(_bench.RESULTS / "targets.jsonl", records)
     print(text)
 
 

@@ -5,15 +5,16 @@ panel, panels, prefix method) at the seed's size (600 points + base, 368 frames 
 compile time (first call minus warm), warm time (median of repeats) of ``jaxrod.simulate``
 (everything a user waits for: input checks, the compiled solve, the automatic panel doubling), the
 validity verdict, and max |r - r_ref| / L over all frames and points against the independent
-reference (benchmarks/reference.py, same scheme). The seed's A.1 algorithm (seed_baseline.py) is
+reference (benchmarks/reference/, same scheme). The seed's A.1 algorithm (seed_baseline.py) is
 timed on a spread subset of frames and extrapolated linearly to 368 frames (its cost per frame is
 constant: it re-solves everything per frame); its error is measured on the same subset.
 
-Writes benchmarks/results/work_precision.{md,json,png}. Run once (about 4-6 minutes on 2 cores with
-an empty reference cache)::
+Writes benchmarks/results/work_precision.{md,jsonl,png} (one JSON record per row). Run once (about
+6 minutes on 2 cores with an empty reference cache)::
 
-    python benchmarks/work_precision.py            # all scenes
-    python benchmarks/work_precision.py --quick    # appendix scenes only, fewer settings
+    python -m benchmarks.work_precision                  # all scenes
+    python -m benchmarks.work_precision --quick          # the two appendix scenes
+    python -m benchmarks.work_precision --scenes taper   # re-run scenes, merged into the results
 """
 
 from __future__ import annotations
@@ -21,15 +22,19 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
+import subprocess
+import sys
+import tempfile
 import time
 
-import _bench  # noqa: F401  (enables x64 first)
+if not __package__:  # `python benchmarks/work_precision.py`: import the package, not loose files
+    sys.path[0] = str(pathlib.Path(__file__).resolve().parents[1])
+
 import diffrax
 import numpy as np
-import scenes
-import seed_baseline
 
 import jaxrod
+from benchmarks import _bench, scenes, seed_baseline  # _bench enables x64
 
 SEED_FRAMES = 4  # frames actually run for the seed (spread over the 368)
 # (scene, scheme) groups that get the full sweep of settings; the prefix scheme on the appendix and
@@ -69,7 +74,7 @@ def settings_for(scheme, full):
 def run_group(name, scheme, full, default_only=False):
     """All settings of one (scene, scheme): a list of records (run in a worker process)."""
     spec = scenes.get(name)
-    sc = scenes.to_jaxrod(spec)
+    sc = _bench.to_jaxrod(spec)
     L = spec.length
     ref = _bench.cached_reference(spec, scheme)
     ref_note = "ok" if ref.ok else f"partial: {ref.reason[:70]}"
@@ -155,10 +160,6 @@ def seed_rows(name):
 
 
 def run(scene_names, full_names, out_prefix, timeout=300, merge=False):
-    import subprocess
-    import sys
-    import tempfile
-
     records = []
     t_start = time.perf_counter()
     for name in scene_names:
@@ -166,13 +167,14 @@ def run(scene_names, full_names, out_prefix, timeout=300, merge=False):
             # one worker process per (scene, scheme): a hang or a crash costs one group, not the run
             with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as f:
                 path = f.name
-            cmd = [sys.executable, "-W", "ignore", __file__, "--worker", name, scheme, path]
+            cmd = [sys.executable, "-W", "ignore", "-m", "benchmarks.work_precision"]
+            cmd += ["--worker", name, scheme, path]
             if (name, scheme) in full_names:
                 cmd.append("--full")
             if (name, scheme) in DEFAULT_ONLY:
                 cmd.append("--default-only")
             try:
-                subprocess.run(cmd, timeout=timeout, check=True)
+                subprocess.run(cmd, timeout=timeout, check=True, cwd=_bench.ROOT)
                 records += json.loads(pathlib.Path(path).read_text())
             except subprocess.TimeoutExpired:
                 records.append(
@@ -192,11 +194,13 @@ def run(scene_names, full_names, out_prefix, timeout=300, merge=False):
                         error=f"worker failed: {e}",
                     )
                 )
+            finally:
+                pathlib.Path(path).unlink(missing_ok=True)
         records += seed_rows(name)
     elapsed = time.perf_counter() - t_start
-    old = _bench.RESULTS / f"{out_prefix}.json"
+    old = _bench.RESULTS / f"{out_prefix}.jsonl"
     if merge and old.exists():  # --scenes X: replace those scenes' rows, keep the others
-        kept = [r for r in json.loads(old.read_text()) if r.get("scene") not in scene_names]
+        kept = [r for r in _bench.read_jsonl(old) if r.get("scene") not in scene_names]
         order = list(dict.fromkeys(r["scene"] for r in kept + records))
         records = sorted(kept + records, key=lambda r: order.index(r["scene"]))
     write(records, elapsed, out_prefix)
@@ -251,7 +255,7 @@ def write(records, elapsed, out_prefix):
     _bench.RESULTS.mkdir(exist_ok=True)
     note = f"\n\nMachine: {_bench.machine_note()}. Script wall time {elapsed:.0f} s.\n"
     (_bench.RESULTS / f"{out_prefix}.md").write_text(md + note)
-    (_bench.RESULTS / f"{out_prefix}.json").write_text(json.dumps(records, indent=1, default=str))
+    _bench.write_jsonl(_bench.RESULTS / f"{out_prefix}.jsonl", records)
     plot(records, _bench.RESULTS / f"{out_prefix}.png")
     print(md + note)
 

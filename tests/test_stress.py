@@ -1,5 +1,5 @@
 """A fast corner of the stability grid (benchmarks/stability.py): no result may be returned as valid
-but wrong against the independent reference (benchmarks/reference.py), scenes inside the model must
+but wrong against the independent reference (benchmarks.reference), scenes inside the model must
 come back valid, and scenes whose exact solution blows up must be flagged.
 
 Small sizes (16 points, 4 frames) keep the references and the solves cheap; the expectations come
@@ -8,26 +8,10 @@ from the reference, never from jaxrod.
 
 from __future__ import annotations
 
-import pathlib
-import sys
-
 import numpy as np
 import pytest
 
-# benchmarks/ has its own `reference` module (independent of tests/reference.py): import it and the
-# scripts that use it with benchmarks/ first on the path, then restore whatever `reference` was.
-_BENCH = str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks")
-_saved = sys.modules.pop("reference", None)
-sys.path.insert(0, _BENCH)
-try:
-    import reference  # noqa: E402
-    import scenes  # noqa: E402
-    import stability  # noqa: E402
-finally:
-    sys.path.remove(_BENCH)
-    sys.modules.pop("reference", None)
-    if _saved is not None:
-        sys.modules["reference"] = _saved
+from benchmarks import reference, scenes, stability
 
 POINTS = 16
 FRAMES = 4
