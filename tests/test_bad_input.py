@@ -9,18 +9,28 @@ block: the error may come from either, but it must come, and name the culprit.
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import reference as ref
+from helpers import DELTA, GAMMA, N_POINTS, RHO, E, L, M, P, S, T, W, core_rod, ref_mode, ref_scene
 
 import jaxrod
-
-S = np.linspace(0.0, ref.L, ref.N_POINTS)
-T = np.linspace(0.0, ref.T_END, ref.N_FRAMES)
+from benchmarks import reference as ref
 
 
-def _run(length=ref.L, radius=1.0, density=ref.RHO, E=ref.E, m=ref.M, P=ref.P, gamma=ref.GAMMA,
-         delta=ref.DELTA, s=S, t=T, bvp=None, stiffness=None, base=(0.0, 0.0)):
-    rod = jaxrod.Rod(length, radius=radius, density=density, youngs_modulus=E,
-                     stiffness=stiffness)
+def _run(
+    length=L,
+    radius=1.0,
+    density=RHO,
+    E=E,
+    m=M,
+    P=P,
+    gamma=GAMMA,
+    delta=DELTA,
+    s=S,
+    t=T,
+    bvp=None,
+    stiffness=None,
+    base=(0.0, 0.0),
+):
+    rod = jaxrod.Rod(length, radius=radius, density=density, youngs_modulus=E, stiffness=stiffness)
     mode = jaxrod.Mode(m, bvp=bvp) if bvp is not None else jaxrod.Mode(m, gamma, delta)
     scene = jaxrod.Scene(rod, jaxrod.Drive(P, [mode]), base=base)
     return jaxrod.simulate(scene, scheme="prefix", s=s, t=t)
@@ -112,14 +122,13 @@ L_BLOW = 30.0
 
 
 def _blowup_scene():
-    rod = jaxrod.Rod(L_BLOW, radius=jaxrod.Exponential(1.0, -1.0), density=ref.RHO,
-                     youngs_modulus=ref.E)
-    return jaxrod.Scene(rod, jaxrod.Drive(ref.P, [jaxrod.Mode(ref.M, ref.GAMMA, ref.DELTA)]))
+    rod = core_rod(-1.0, L_BLOW)
+    return jaxrod.Scene(rod, jaxrod.Drive(P, [jaxrod.Mode(M, GAMMA, DELTA)]))
 
 
 @pytest.mark.parametrize("scheme", ["continuous", "prefix"])
 def test_blowup_is_reported(scheme):
-    s = np.linspace(0.0, L_BLOW, ref.N_POINTS)
+    s = np.linspace(0.0, L_BLOW, N_POINTS)
     res = jaxrod.simulate(_blowup_scene(), scheme=scheme, s=s, t=T, throw=False)
     v = res.validity
     assert not bool(v.ok) and not bool(v.model_ok)
@@ -134,18 +143,16 @@ def test_blowup_is_reported(scheme):
 def test_large_but_finite_growth_is_not_trusted():
     """R = e^{-0.5 s}, L = 2: the prefix scheme's theta reaches ~1e4 rad (finite). Such a result
     is outside the small-curvature model and must not be reported as model-valid."""
-    rod = jaxrod.Rod(ref.L, radius=jaxrod.Exponential(1.0, -0.5), density=ref.RHO,
-                     youngs_modulus=ref.E)
-    scene = jaxrod.Scene(rod, jaxrod.Drive(ref.P, [jaxrod.Mode(ref.M, ref.GAMMA, ref.DELTA)]))
+    scene = jaxrod.Scene(core_rod(-0.5), jaxrod.Drive(P, [jaxrod.Mode(M, GAMMA, DELTA)]))
     # fixed panels: the automatic refinement would recompile for each doubling of the panels
     res = jaxrod.simulate(scene, scheme="prefix", s=S, t=T, throw=False, quad_panels=3)
     # the exact amplitude of each frozen prefix: |a1 cos + a2 sin| <= sqrt(a1^2 + a2^2)
-    rod_ref = ref.exponential_rod(ref.L, 1.0, -0.5, ref.RHO, ref.E)
+    rod_ref = ref_scene([ref_mode()], -0.5)
     envelope = 0.0
     for si in S:
-        roots = ref.characteristic_roots(*rod_ref.coefficients(si, ref.M * ref.P))
-        a1 = ref.closed_form_derivs([si], roots, ref.GAMMA)[2, 0] / ((ref.M * ref.P) ** 2 * ref.RHO)
-        a2 = ref.closed_form_derivs([si], roots, ref.DELTA)[2, 0] / ((ref.M * ref.P) ** 2 * ref.RHO)
+        roots = ref.frozen_roots(rod_ref, si, W)
+        a1 = ref.closed_form_derivs([si], roots, GAMMA)[2, 0] / (W**2 * RHO)
+        a2 = ref.closed_form_derivs([si], roots, DELTA)[2, 0] / (W**2 * RHO)
         envelope = max(envelope, np.hypot(a1, a2))
     assert envelope > 1e3
     assert not bool(res.validity.model_ok)

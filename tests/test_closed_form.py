@@ -13,36 +13,29 @@ import diffrax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import reference as ref
+from helpers import B0, DELTA3, GAMMA3, RHO, E, L, M, P, S, T, W, ref_mode, ref_scene, scale
 
 import jaxrod
+from benchmarks import reference as ref
 from jaxrod import _ode, _simulate
 
 # the tolerances simulate uses by default (float64)
 RTOL, ATOL = _simulate.default_tolerances(jnp.float64)
 MAX_STEPS = inspect.signature(jaxrod.simulate).parameters["max_steps"].default
 
-S = np.linspace(0.0, ref.L, ref.N_POINTS)
-T = np.linspace(0.0, ref.T_END, ref.N_FRAMES)
 BASE = (0.3, -0.2)
-B0 = ref.E * np.pi / 4
 INERTIA = np.pi / 4
-
-
-def _scale(x):
-    return max(1.0, float(np.max(np.abs(x))))
 
 
 @pytest.fixture(scope="module")
 def closed_form():
-    mode = ref.RefMode(ref.M, ref.GAMMA3, ref.DELTA3)
-    return ref.closed_form_uniform(ref.L, 1.0, ref.RHO, ref.E, ref.P, [mode], S, T, base=BASE)
+    spec = ref_scene([ref_mode(GAMMA3, DELTA3)], radius=ref.Constant(1.0), base=BASE)
+    return ref.closed_form(spec, S, T)
 
 
 def _uniform_scene():
-    rod = jaxrod.Rod(ref.L, radius=1.0, density=ref.RHO, youngs_modulus=ref.E)
-    return jaxrod.Scene(rod, jaxrod.Drive(ref.P, [jaxrod.Mode(ref.M, ref.GAMMA3, ref.DELTA3)]),
-                        base=BASE)
+    rod = jaxrod.Rod(L, radius=1.0, density=RHO, youngs_modulus=E)
+    return jaxrod.Scene(rod, jaxrod.Drive(P, [jaxrod.Mode(M, GAMMA3, DELTA3)]), base=BASE)
 
 
 _RESULTS = {}
@@ -63,10 +56,10 @@ def test_uniform_rod_theta_kappa_r(closed_form, scheme):
     err_kappa = np.max(np.abs(np.asarray(res.kappa) - cf.kappa))
     err_r = np.max(np.abs(np.asarray(res.r) - cf.r))
     err_tip = np.max(np.abs(np.asarray(res.tip) - cf.r[:, -1]))
-    assert err_theta <= 1e-10 * _scale(cf.theta), err_theta
-    assert err_kappa <= 1e-10 * _scale(cf.kappa), err_kappa
-    assert err_r <= 1e-10 * ref.L, err_r
-    assert err_tip <= 1e-10 * ref.L, err_tip
+    assert err_theta <= 1e-10 * scale(cf.theta), err_theta
+    assert err_kappa <= 1e-10 * scale(cf.kappa), err_kappa
+    assert err_r <= 1e-10 * L, err_r
+    assert err_tip <= 1e-10 * L, err_tip
     np.testing.assert_array_equal(np.asarray(res.s), S)
     np.testing.assert_array_equal(np.asarray(res.t), T)
     # the base is r0 at every frame
@@ -76,8 +69,8 @@ def test_uniform_rod_theta_kappa_r(closed_form, scheme):
 
 def test_schemes_agree_for_uniform_rod():
     a, b = _result("continuous"), _result("prefix")
-    assert np.max(np.abs(np.asarray(a.theta) - np.asarray(b.theta))) <= 2e-10 * _scale(a.theta)
-    assert np.max(np.abs(np.asarray(a.r) - np.asarray(b.r))) <= 2e-10 * ref.L
+    assert np.max(np.abs(np.asarray(a.theta) - np.asarray(b.theta))) <= 2e-10 * scale(a.theta)
+    assert np.max(np.abs(np.asarray(a.r) - np.asarray(b.r))) <= 2e-10 * L
 
 
 def test_theta_is_not_trivially_small(closed_form):
@@ -87,7 +80,7 @@ def test_theta_is_not_trivially_small(closed_form):
 
 def _closed_form_phi(s):
     """Phi(s) (N, 4, 4) of the uniform rod: column j from the unit initial condition e_j."""
-    roots = ref.uniform_roots(ref.M, ref.P, ref.RHO, B0, INERTIA)
+    roots = ref.uniform_roots(W, RHO, B0, INERTIA)
     cols = [ref.closed_form_derivs(s, roots, np.eye(4)[j]) for j in range(4)]  # (4, N) each
     return np.stack(cols, axis=-1).transpose(1, 0, 2)
 
@@ -98,7 +91,7 @@ def test_fundamental_matrix_continuous_is_closed_form():
     `jaxrod.simulate` does not return b, so this checks the core's ODE module directly.
     """
     rod = _uniform_scene().rod
-    omega = jnp.asarray([ref.M * ref.P])
+    omega = jnp.asarray([W])
     phi, ok, _ = _ode.continuous_fundamental(
         rod, omega, jnp.asarray(S), solver=diffrax.Dopri8(), rtol=RTOL,
         atol=ATOL, max_steps=MAX_STEPS,
@@ -106,23 +99,23 @@ def test_fundamental_matrix_continuous_is_closed_form():
     assert bool(ok)
     want = _closed_form_phi(S)
     got = np.asarray(phi)[:, 0]
-    for ic in (ref.GAMMA3, ref.DELTA3):
+    for ic in (GAMMA3, DELTA3):
         y_got = got @ np.asarray(ic)
         y_want = want @ np.asarray(ic)
         for k in range(4):
-            assert np.max(np.abs(y_got[:, k] - y_want[:, k])) <= 1e-10 * _scale(y_want[:, k]), k
+            assert np.max(np.abs(y_got[:, k] - y_want[:, k])) <= 1e-10 * scale(y_want[:, k]), k
 
 
 def test_fundamental_matrix_prefix_is_closed_form():
     rod = _uniform_scene().rod
-    omega = jnp.asarray([ref.M * ref.P])
+    omega = jnp.asarray([W])
     pts = jnp.asarray(S[1:])
     c0, c2, c3 = _ode.frozen_operator(rod, omega, pts)
     phi = _ode.prefix_fundamental_expm(c0, c2, c3, pts[:, None], rod.length)  # (N, 1, 1, 4, 4)
     got = np.asarray(phi)[:, 0, 0]
     want = _closed_form_phi(S[1:])
-    for ic in (ref.GAMMA3, ref.DELTA3):
+    for ic in (GAMMA3, DELTA3):
         y_got = got @ np.asarray(ic)
         y_want = want @ np.asarray(ic)
         for k in range(4):
-            assert np.max(np.abs(y_got[:, k] - y_want[:, k])) <= 1e-10 * _scale(y_want[:, k]), k
+            assert np.max(np.abs(y_got[:, k] - y_want[:, k])) <= 1e-10 * scale(y_want[:, k]), k

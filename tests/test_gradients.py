@@ -24,28 +24,38 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import reference as ref
+from helpers import DELTA, GAMMA, RHO, TAPER, E, L, M, P
 from jax.test_util import check_grads
 
 import jaxrod
 
 TOL = 1e-6
 EPS = 1e-4
-S = np.linspace(ref.L / 8, ref.L, 8)  # a prefix BVP needs s_i > 0 ("L" = end of each prefix)
+S = np.linspace(L / 8, L, 8)  # a prefix BVP needs s_i > 0 ("L" = end of each prefix)
 T = np.array([0.0, 0.9, 2.3])
 BVP_VALUES = (0.5, 0.5, 0.0, -2.0)  # the appendix's b(0)=0.5, b(L)=0.5, b'(0)=0, b'(L)=-2
 
-GROUPS = {"radius": [0, 1], "density": [2, 3], "youngs_modulus": [4],
-          "gamma": [5, 6, 7, 8], "delta": [9, 10, 11, 12], "bvp_values": [13, 14, 15, 16],
-          "P": [17], "base": [18, 19]}
-P0 = np.array([1.0, ref.TAPER, ref.RHO, 0.2, ref.E, *ref.GAMMA, *ref.DELTA, *BVP_VALUES, ref.P,
-               0.3, -0.2])
+GROUPS = {
+    "radius": [0, 1],
+    "density": [2, 3],
+    "youngs_modulus": [4],
+    "gamma": [5, 6, 7, 8],
+    "delta": [9, 10, 11, 12],
+    "bvp_values": [13, 14, 15, 16],
+    "P": [17],
+    "base": [18, 19],
+}
+P0 = np.array([1.0, TAPER, RHO, 0.2, E, *GAMMA, *DELTA, *BVP_VALUES, P, 0.3, -0.2])
 
 
 def _scene(x):
-    rod = jaxrod.Rod(ref.L, radius=jaxrod.Exponential(x[0], x[1]),
-                     density=jaxrod.Exponential(x[2], x[3]), youngs_modulus=x[4])
-    ivp = jaxrod.Mode(ref.M, x[5:9], x[9:13])
+    rod = jaxrod.Rod(
+        L,
+        radius=jaxrod.Exponential(x[0], x[1]),
+        density=jaxrod.Exponential(x[2], x[3]),
+        youngs_modulus=x[4],
+    )
+    ivp = jaxrod.Mode(M, x[5:9], x[9:13])
     v = x[13:17]
     bvp = jaxrod.BVP(((0, "0", v[0]), (0, "L", v[1]), (1, "0", v[2]), (1, "L", v[3])))
     # a different b2 problem, so the sin and cos parts differ
@@ -58,8 +68,9 @@ def _make(scheme, adjoint):
     # one compiled primal returns the outputs and the validity report
     @jax.jit
     def g(x):
-        res = jaxrod.simulate(_scene(x), scheme=scheme, s=S, t=T, outputs=("r", "theta"),
-                              throw=False, adjoint=adjoint)
+        res = jaxrod.simulate(
+            _scene(x), scheme=scheme, s=S, t=T, outputs=("r", "theta"), throw=False, adjoint=adjoint
+        )
         return jnp.concatenate([res.r.ravel(), res.theta.ravel()]), res.validity
 
     return g

@@ -5,7 +5,8 @@ The core's state is $y = \Phi(s)\,y_0$ with $y = (b, b', b'', b''')$. On a 9-poi
 
 - $D y_k - y_{k+1}$ (k = 0, 1, 2): the four components are derivatives of one function;
 - $\frac{B}{w^2\rho} D b''' + \frac{B'}{w^2\rho} b''' + I b'' - b$: the residual of (4.4), with
-  $B, B', I, \rho$ evaluated by the independent reference (`tests/reference.py`), not by the core.
+  $B, B', I, \rho$ evaluated by the independent reference (`benchmarks.reference`), not by the
+  core.
 
 Tolerance: the stencil's truncation error is
 $h^8 |y^{(9)}|/630 \approx h^8\lambda^8/630 \approx 10^{-12}$
@@ -20,9 +21,10 @@ import diffrax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import reference as ref
+from helpers import DELTA, GAMMA, N_FRAMES, RHO, T_END, TAPER, E, L, M, P, W
 
 import jaxrod
+from benchmarks import reference as ref
 from jaxrod import _ode, _simulate
 
 # the tolerances simulate uses by default (float64)
@@ -33,25 +35,21 @@ H = 0.02
 STENCIL = np.arange(-4, 5) * H
 D1 = np.array([1 / 280, -4 / 105, 1 / 5, -4 / 5, 0.0, 4 / 5, -1 / 5, 4 / 105, -1 / 280]) / H
 CENTRES = np.array([0.3, 0.7, 1.0, 1.4, 1.7])
-W = ref.M * ref.P
 
 # a tapered rod with varying density and the exact B' (B'/B = 4 * rate)
-REF_ROD = ref.RefRod(
-    ref.L, radius=lambda s: np.exp(ref.TAPER * s),
-    radius_prime=lambda s: ref.TAPER * np.exp(ref.TAPER * s),
-    density=lambda s: ref.RHO * np.exp(0.2 * s), youngs_modulus=ref.E,
-    density_prime=lambda s: 0.2 * ref.RHO * np.exp(0.2 * s),
-)
+REF_ROD = ref.SceneSpec(length=L, radius=ref.Exponential(1.0, TAPER), youngs_modulus=E, P=P,
+                        modes=(), density=ref.Exponential(RHO, 0.2))
 
 
 def _core_rod(b_prime="auto"):
-    return jaxrod.Rod(ref.L, radius=jaxrod.Exponential(1.0, ref.TAPER),
-                      density=jaxrod.Exponential(ref.RHO, 0.2), youngs_modulus=ref.E,
+    return jaxrod.Rod(L, radius=jaxrod.Exponential(1.0, TAPER),
+                      density=jaxrod.Exponential(RHO, 0.2), youngs_modulus=E,
                       b_prime=b_prime)
 
 
-def _residuals(y, coeffs_at_centre, drop_bprime=False):
-    """y: (n_centres, 9, 4, 4) states on the stencils (last axis: the 4 unit ICs).
+def _residuals(y, points, drop_bprime=False):
+    """y: (n_centres, 9, 4, 4) states on the stencils (last axis: the 4 unit ICs); `points`: where
+    the reference evaluates B, B', I, rho for each centre (the centres, or a frozen s_i).
 
     Returns (max relative derivative-chain mismatch, max relative ODE residual).
     """
@@ -61,20 +59,11 @@ def _residuals(y, coeffs_at_centre, drop_bprime=False):
     for k in range(3):
         scale = np.max(np.abs(yc[:, k + 1])) + 1e-300
         chain = max(chain, np.max(np.abs(dy[:, k] - yc[:, k + 1])) / scale)
-    worst = 0.0
-    for c, (B, dB, rho, inertia) in enumerate(coeffs_at_centre):
-        if drop_bprime:
-            dB = 0.0
-        w2rho = W**2 * rho
-        terms = [B / w2rho * dy[c, 3], dB / w2rho * yc[c, 3], inertia * yc[c, 2], -yc[c, 0]]
-        res = sum(terms)
-        mag = sum(np.abs(x) for x in terms)
-        worst = max(worst, np.max(np.abs(res) / mag))
-    return chain, worst
-
-
-def _ref_coeffs(points):
-    return [(REF_ROD.B(x), REF_ROD.dB(x), REF_ROD.density(x), REF_ROD.inertia(x)) for x in points]
+    rod = REF_ROD.with_(b_prime="zero") if drop_bprime else REF_ROD
+    terms = ref.ode_residual_terms(rod, W, points, yc.transpose(1, 0, 2), dy[:, 3])
+    res = sum(terms)
+    mag = sum(np.abs(x) for x in terms)
+    return chain, float(np.max(np.abs(res) / mag))
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +78,7 @@ def continuous_states():
 
 
 def test_continuous_state_solves_the_ode(continuous_states):
-    chain, residual = _residuals(continuous_states, _ref_coeffs(CENTRES))
+    chain, residual = _residuals(continuous_states, CENTRES)
     assert chain <= 1e-7, chain
     assert residual <= 1e-7, residual
 
@@ -97,7 +86,7 @@ def test_continuous_state_solves_the_ode(continuous_states):
 def test_residual_detects_a_missing_bprime_term(continuous_states):
     """The same check with B' dropped from the residual fails by orders of magnitude: the test has
     the power to see a wrong coefficient."""
-    _, residual = _residuals(continuous_states, _ref_coeffs(CENTRES), drop_bprime=True)
+    _, residual = _residuals(continuous_states, CENTRES, drop_bprime=True)
     assert residual > 1e-4, residual
 
 
@@ -109,7 +98,7 @@ def test_continuous_state_without_bprime_solves_the_reduced_ode():
         rtol=RTOL, atol=ATOL,
         max_steps=MAX_STEPS, adjoint=diffrax.RecursiveCheckpointAdjoint())
     y = np.asarray(phi)[:, 0].reshape(len(CENTRES), len(STENCIL), 4, 4)
-    chain, residual = _residuals(y, _ref_coeffs(CENTRES), drop_bprime=True)
+    chain, residual = _residuals(y, CENTRES, drop_bprime=True)
     assert chain <= 1e-7 and residual <= 1e-7, (chain, residual)
 
 
@@ -124,18 +113,16 @@ def test_prefix_states_solve_the_frozen_ode():
     phi = _ode.prefix_fundamental_expm(c0, c2, c3, jnp.asarray(sigma), rod.length)
     y = np.asarray(phi)[:, :, 0].reshape(len(prefixes), 2, len(STENCIL), 4, 4)
     for i, si in enumerate(prefixes):
-        frozen = _ref_coeffs([si])[0]
-        chain, residual = _residuals(y[i], [frozen, frozen])
+        chain, residual = _residuals(y[i], [si, si])  # coefficients frozen at s_i
         assert chain <= 1e-7 and residual <= 1e-7, (si, chain, residual)
 
 
 def test_kappa_is_dtheta_ds():
     """Public outputs: kappa equals the s-derivative of theta (continuous scheme, rho(s) varying, so
     the rho' part of d/ds[-b''/(w^2 rho)] matters)."""
-    scene = jaxrod.Scene(_core_rod(), jaxrod.Drive(ref.P, [jaxrod.Mode(ref.M, ref.GAMMA,
-                                                                       ref.DELTA)]))
+    scene = jaxrod.Scene(_core_rod(), jaxrod.Drive(P, [jaxrod.Mode(M, GAMMA, DELTA)]))
     pts = (CENTRES[:, None] + STENCIL[None, :]).ravel()
-    t = np.linspace(0.0, ref.T_END, ref.N_FRAMES)
+    t = np.linspace(0.0, T_END, N_FRAMES)
     res = jaxrod.simulate(scene, scheme="continuous", s=pts, t=t, outputs=("theta", "kappa"))
     theta = np.asarray(res.theta).reshape(len(t), len(CENTRES), len(STENCIL))
     kappa = np.asarray(res.kappa).reshape(len(t), len(CENTRES), len(STENCIL))[:, :, 4]

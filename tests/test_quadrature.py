@@ -13,12 +13,12 @@ panels sees e(h)(1 - 2^{-2n})).
 
 import numpy as np
 import pytest
-import reference as ref
+from helpers import DELTA, GAMMA, L, M, P, T, core_rod, ref_mode, ref_scene, solve_reference
 from scipy.stats import linregress
 
 import jaxrod
+from benchmarks import reference as ref
 
-T = np.linspace(0.0, ref.T_END, ref.N_FRAMES)
 CASES = {
     # scheme: (nodes per panel, panel counts, output points)
     # continuous: panels between consecutive output points (two intervals of length 1)
@@ -29,22 +29,19 @@ CASES = {
 
 
 def _scene():
-    rod = jaxrod.Rod(ref.L, radius=jaxrod.Exponential(1.0, ref.TAPER), density=ref.RHO,
-                     youngs_modulus=ref.E)
-    return jaxrod.Scene(rod, jaxrod.Drive(ref.P, [jaxrod.Mode(ref.M, ref.GAMMA, ref.DELTA)]))
+    return jaxrod.Scene(core_rod(), jaxrod.Drive(P, [jaxrod.Mode(M, GAMMA, DELTA)]))
 
 
 @pytest.mark.parametrize("scheme", list(CASES))
 def test_quadrature_convergence_order(scheme):
     nodes, panels, s = CASES[scheme]
-    fn = ref.reference_continuous if scheme == "continuous" else ref.reference_prefix
-    want = fn(ref.exponential_rod(ref.L, 1.0, ref.TAPER, ref.RHO, ref.E), ref.P,
-              [ref.RefMode(ref.M, ref.GAMMA, ref.DELTA)], s, T)
+    want = solve_reference(scheme, ref_scene([ref_mode()]), s, T)
     errors, estimates = [], []
     for p in panels:
         # coarse rules are deliberately unresolved: throw=False, and the estimate must say so
-        res = jaxrod.simulate(_scene(), scheme=scheme, s=s, t=T, quad_nodes=nodes, quad_panels=p,
-                              throw=False)
+        res = jaxrod.simulate(
+            _scene(), scheme=scheme, s=s, t=T, quad_nodes=nodes, quad_panels=p, throw=False
+        )
         assert res.validity.quad_panels == p and res.validity.quad_nodes == nodes
         errors.append(np.max(np.abs(np.asarray(res.r) - want.r)))
         estimates.append(float(res.validity.quad_error))
@@ -55,35 +52,54 @@ def test_quadrature_convergence_order(scheme):
     assert abs(slope + order) <= 0.5, (slope, errors)
     assert np.all(errors[1:] <= 1.5 * estimates[1:]), (errors, estimates)
     # the coarsest rule (error >> quad_tol) is reported as unresolved
-    res = jaxrod.simulate(_scene(), scheme=scheme, s=s, t=T, quad_nodes=nodes,
-                          quad_panels=panels[0], throw=False)
+    res = jaxrod.simulate(
+        _scene(), scheme=scheme, s=s, t=T, quad_nodes=nodes, quad_panels=panels[0], throw=False
+    )
     assert not bool(res.validity.quad_ok) and not bool(res.validity.ok)
     with pytest.raises(jaxrod.SimulationError):
-        jaxrod.simulate(_scene(), scheme=scheme, s=s, t=T, quad_nodes=nodes,
-                        quad_panels=panels[0])
+        jaxrod.simulate(_scene(), scheme=scheme, s=s, t=T, quad_nodes=nodes, quad_panels=panels[0])
 
 
-def test_error_estimate_covers_every_prefix():
-    """When the report says the quadrature is resolved, r must be within its tolerance everywhere.
-
-    Prefix BVP (appendix conditions for b1, mixed ones for b2) on 40 prefixes: the prefix ending at
-    s = 1.5 is near a resonance of the frozen 4x4 system (cond 1.9e5) and has |theta| up to 12 rad,
-    so it needs more panels than its neighbours (|theta| <= 1).
-    """
+@pytest.fixture(scope="module")
+def resonant_bvp():
+    """Prefix BVP (appendix conditions for b1, mixed ones for b2) on 40 prefixes: the prefix ending
+    at s = 1.5 is near a resonance of the frozen 4x4 system (cond 1.9e5) and has |theta| up to
+    12 rad, so it needs more panels than its neighbours (|theta| <= 1)."""
     appendix = ((0, "0", 0.5), (0, "L", 0.5), (1, "0", 0.0), (1, "L", -2.0))
     mixed = ((2, "0", 10.0), (3, "L", -5.0), (1, "0", 1.0), (2, "L", 20.0))
-    rod = jaxrod.Rod(ref.L, radius=jaxrod.Exponential(1.0, ref.TAPER), density=ref.RHO,
-                     youngs_modulus=ref.E)
-    scene = jaxrod.Scene(rod, jaxrod.Drive(ref.P, [jaxrod.Mode(ref.M, bvp=appendix,
-                                                               bvp_sin=mixed)]))
-    s = np.linspace(ref.L / 40, ref.L, 40)
-    # fixed panels (the automatic refinement recompiles per doubling): 3 panels of 8 nodes resolve
-    # every prefix but the resonant one
-    res = jaxrod.simulate(scene, scheme="prefix", s=s, t=T, throw=False, quad_nodes=8,
-                          quad_panels=3)
-    want = ref.reference_prefix(ref.exponential_rod(ref.L, 1.0, ref.TAPER, ref.RHO, ref.E), ref.P,
-                                [ref.RefMode(ref.M, bvp=appendix, bvp_sin=mixed)], s, T)
-    err = np.max(np.abs(np.asarray(res.r) - want.r))
-    assert bool(res.validity.finite) and bool(res.validity.bvp_ok)
-    assert (not bool(res.validity.quad_ok)) or err <= 2 * float(res.validity.quad_tol), (
-        err, float(res.validity.quad_error))
+    scene = jaxrod.Scene(core_rod(), jaxrod.Drive(P, [jaxrod.Mode(M, bvp=appendix, bvp_sin=mixed)]))
+    s = np.linspace(L / 40, L, 40)
+    want = solve_reference(
+        "prefix", ref_scene([ref.ModeSpec(M, bvp=appendix, bvp_sin=mixed)]), s, T
+    )
+    return scene, s, want
+
+
+# Fixed panels of 8 nodes (the automatic refinement recompiles per doubling). Measured against the
+# reference: 3 panels leave an error ~4e7 x the tolerance at the resonant prefix, 8 panels ~40x,
+# 12 panels resolve every prefix (error ~tol / 20).
+@pytest.mark.parametrize("panels", [3, 8, 12])
+def test_error_estimate_covers_every_prefix(resonant_bvp, panels):
+    """The verdict of the report follows the true error of r, in both directions.
+
+    - Reported resolved => r is within twice the tolerance everywhere (the estimate is evaluated on
+      a few frames only, hence the 2).
+    - True error <= tol / 10 => reported resolved: the estimate |Q_Gauss - Q_Kronrod| is the Gauss
+      rule's own error to leading order (here it is 1-4x the measured error), so a factor 10 is
+      room for the pre-asymptotic regime, not for an estimator that always says "unresolved".
+    """
+    scene, s, want = resonant_bvp
+    res = jaxrod.simulate(
+        scene, scheme="prefix", s=s, t=T, throw=False, quad_nodes=8, quad_panels=panels
+    )
+    v = res.validity
+    err = float(np.max(np.abs(np.asarray(res.r) - want.r)))
+    tol, est, quad_ok = float(v.quad_tol), float(v.quad_error), bool(v.quad_ok)
+    assert bool(v.finite) and bool(v.bvp_ok)
+    assert tol == 1e-10 * L  # the default the measured errors above are compared with
+    # the premise of each case, from the reference: both rules below get exercised
+    assert (err <= tol / 10) if panels == 12 else (err > 2 * tol), (panels, err)
+    if quad_ok:
+        assert err <= 2 * tol, (err, est)
+    if err <= tol / 10:
+        assert quad_ok, (err, est)

@@ -9,31 +9,36 @@ continuous scheme solves the modes' operators together, with their own step sequ
 
 import numpy as np
 import pytest
-import reference as ref
+from helpers import (
+    DELTA,
+    GAMMA,
+    L,
+    M,
+    P,
+    S,
+    T,
+    core_rod,
+    ref_mode,
+    ref_scene,
+    scale,
+    solve_reference,
+)
 
 import jaxrod
 
-S = np.linspace(0.0, ref.L, ref.N_POINTS)
-T = np.linspace(0.0, ref.T_END, ref.N_FRAMES)
 G2 = (0.4, -3.0, 2.0, 1.0)
 D2 = (-2.0, 1.0, 3.0, -0.2)
 G3 = (1.0, 1.0, -4.0, 2.0)
 D3 = (0.5, -2.0, 1.0, 1.0)
 
 
-def _scale(x):
-    return max(1.0, float(np.max(np.abs(x))))
-
-
 def _scene(modes):
-    rod = jaxrod.Rod(ref.L, radius=jaxrod.Exponential(1.0, ref.TAPER), density=ref.RHO,
-                     youngs_modulus=ref.E)
-    return jaxrod.Scene(rod, jaxrod.Drive(ref.P, modes), base=(0.3, -0.2))
+    return jaxrod.Scene(core_rod(), jaxrod.Drive(P, modes), base=(0.3, -0.2))
 
 
 @pytest.mark.parametrize("scheme", ["continuous", "prefix"])
 def test_two_modes_superpose(scheme):
-    a = jaxrod.Mode(ref.M, ref.GAMMA, ref.DELTA)
+    a = jaxrod.Mode(M, GAMMA, DELTA)
     b = jaxrod.Mode(4.7, G2, D2)
     both = jaxrod.simulate(_scene([a, b]), scheme=scheme, s=S, t=T)
     one = jaxrod.simulate(_scene([a]), scheme=scheme, s=S, t=T)
@@ -41,15 +46,13 @@ def test_two_modes_superpose(scheme):
     for name in ("theta", "kappa"):
         total = np.asarray(getattr(one, name)) + np.asarray(getattr(two, name))
         got = np.asarray(getattr(both, name))
-        assert np.max(np.abs(got - total)) <= 1e-9 * _scale(total), name
+        assert np.max(np.abs(got - total)) <= 1e-9 * scale(total), name
     # both modes matter, and r of the sum is not the sum of the r's
     assert np.max(np.abs(np.asarray(two.theta))) > 0.1
-    fn = ref.reference_continuous if scheme == "continuous" else ref.reference_prefix
-    want = fn(ref.exponential_rod(ref.L, 1.0, ref.TAPER, ref.RHO, ref.E), ref.P,
-              [ref.RefMode(ref.M, ref.GAMMA, ref.DELTA), ref.RefMode(4.7, G2, D2)], S, T,
-              base=(0.3, -0.2))
-    assert np.max(np.abs(np.asarray(both.r) - want.r)) <= 1e-8 * ref.L
-    assert np.max(np.abs(np.asarray(both.theta) - want.theta)) <= 1e-8 * _scale(want.theta)
+    spec = ref_scene([ref_mode(), ref_mode(G2, D2, m=4.7)], base=(0.3, -0.2))
+    want = solve_reference(scheme, spec, S, T)
+    assert np.max(np.abs(np.asarray(both.r) - want.r)) <= 1e-8 * L
+    assert np.max(np.abs(np.asarray(both.theta) - want.theta)) <= 1e-8 * scale(want.theta)
     # the validity envelope of several modes bounds |theta| from above
     assert float(both.validity.max_abs_theta) >= np.max(np.abs(want.theta)) * (1 - 1e-9)
 
@@ -57,13 +60,13 @@ def test_two_modes_superpose(scheme):
 @pytest.mark.parametrize("scheme", ["prefix"])
 def test_two_modes_sharing_one_m(scheme):
     """Equal m: one operator serves both; theta is that of the summed initial conditions."""
-    a = jaxrod.Mode(ref.M, ref.GAMMA, ref.DELTA)
-    c = jaxrod.Mode(ref.M, G3, D3)
+    a = jaxrod.Mode(M, GAMMA, DELTA)
+    c = jaxrod.Mode(M, G3, D3)
     both = jaxrod.simulate(_scene([a, c]), scheme=scheme, s=S, t=T)
     summed = jaxrod.simulate(
-        _scene([jaxrod.Mode(ref.M, np.add(ref.GAMMA, G3), np.add(ref.DELTA, D3))]),
-        scheme=scheme, s=S, t=T)
+        _scene([jaxrod.Mode(M, np.add(GAMMA, G3), np.add(DELTA, D3))]), scheme=scheme, s=S, t=T
+    )
     for name in ("theta", "kappa", "r"):
         got = np.asarray(getattr(both, name))
         want = np.asarray(getattr(summed, name))
-        assert np.max(np.abs(got - want)) <= 1e-9 * _scale(want), name
+        assert np.max(np.abs(got - want)) <= 1e-9 * scale(want), name
