@@ -20,14 +20,14 @@ import tomllib
 
 import fitting
 import jaxrod
-from fitting import _problem, _uncertainty
-from fitting import _report as _outputs
-from fitting._synthetic import DEMO_LOG_RADIUS, demo_scene, demo_target, synthetic_target
+from fitting import synthetic_target
+from fitting.demo import DEMO_LENGTH as L
+from fitting.demo import DEMO_LOG_RADIUS, demo_scene, demo_target
+from fitting.demo import DEMO_NOISE as NOISE  # per coordinate
+from fitting.demo import DEMO_PERIOD as PERIOD
 
-L, PERIOD = fitting._synthetic.DEMO_LENGTH, fitting._synthetic.DEMO_PERIOD
-NOISE = fitting._synthetic.DEMO_NOISE  # per coordinate
 W0 = 2 * math.pi / PERIOD
-E0 = float(_problem.default_base_scene(L, PERIOD, (1.0,)).rod.youngs_modulus)
+E0 = float(demo_scene().rod.youngs_modulus)  # the fit's default-rod E
 TRUE_LOG_R = np.asarray(DEMO_LOG_RADIUS)
 
 
@@ -73,8 +73,8 @@ def centerline_fit(tmp_path_factory):
     np.savez(path, **demo_target(seed=3))  # = synthetic_target(truth_scene(), S, T, noise=NOISE)
     res = fitting.fit(path, CONFIG, progress=False)
     out = folder / "out"
-    report = _outputs.write_outputs(res, str(out))
-    truth = _problem.params_from_scene(res.problem, truth_scene())
+    report = fitting.write_outputs(res, str(out))
+    truth = fitting.params_from_scene(res.problem, truth_scene())
     return {"res": res, "report": report, "out": out, "path": path, "truth": truth}
 
 
@@ -107,7 +107,7 @@ def test_nondimensionalisation_is_exact():
             base=(0.3, -0.2),
             settings=jaxrod.Settings(scheme=scheme, amplitude=amplitude),
         )
-        prob = _problem.Problem(
+        prob = fitting.Problem(
             base_scene=base,
             s_nd=tuple(map(float, S / L)),
             t_nd=tuple(map(float, T * W0)),
@@ -130,7 +130,7 @@ def test_nondimensionalisation_is_exact():
             on="centerline",
             quad_panels=8,
         )
-        params = _problem.params_from_scene(prob, base)
+        params = fitting.params_from_scene(prob, base)
         params["stiffness"] = jnp.asarray(0.3)
         data_scene = prob.scene_data(params)
         want = jaxrod.simulate(data_scene, s=S, t=T, outputs=("r",)).r
@@ -145,7 +145,7 @@ def test_synthetic_recovery_from_centerlines(centerline_fit):
     # the least-squares optimum is at least as good as the truth (which is a feasible point)
     truth_loss = float(prob.loss(truth))
     assert res.loss <= truth_loss * (1 + 1e-6)
-    analysis = _uncertainty.analyse(prob, res.params)
+    analysis = fitting.analyse(prob, res.params)
     z, se = _z_scores(analysis, res.params, truth)
     names = analysis["names"]
     radius = [i for i, n in enumerate(names) if n.startswith("log_radius")]
@@ -351,10 +351,10 @@ def test_tip_only_recovery_where_identifiable(tmp_path):
         phase_steps=(20, 40),
         progress=False,
     )
-    truth_p = _problem.params_from_scene(res.problem, truth)
+    truth_p = fitting.params_from_scene(res.problem, truth)
     truth_p["angle"] = jnp.asarray(0.0)
     assert res.loss <= float(res.problem.loss(truth_p)) * (1 + 1e-6)
-    analysis = _uncertainty.analyse(res.problem, res.params)
+    analysis = fitting.analyse(res.problem, res.params)
     z, se = _z_scores(analysis, res.params, truth_p)
     assert np.all(se < 0.05) and np.all(np.abs(z) < 4.0), (z, se)
 
@@ -367,8 +367,8 @@ def test_very_stiff_rod_is_flagged(tmp_path):
     target = fitting.validate_target(data)
     config = fitting.FitConfig(fit=("radius", "gamma", "delta"), knots=3, scheme="continuous")
     prob, params0, _ = fitting.build_problem(target, config, base_scene=stiff)
-    truth = _problem.params_from_scene(prob, stiff)
-    analysis = _uncertainty.analyse(prob, truth)
+    truth = fitting.params_from_scene(prob, stiff)
+    analysis = fitting.analyse(prob, truth)
     assert analysis["regime"]["regime"] == "very stiff"
     assert analysis["regime"]["modes"][0]["sperm_number_max"] < 1
     res = fitting.FitResult(
@@ -384,8 +384,9 @@ def test_very_stiff_rod_is_flagged(tmp_path):
         config=config,
         traces={},
     )
-    statements = _outputs.identifiability_statements(res, analysis)
-    text = " ".join(statements)
+    # the statements as the report writes them (report.json and fit.toml)
+    report = fitting.write_outputs(res, str(tmp_path / "out"), pictures=False)
+    text = " ".join(report["identifiability"]["statements"])
     assert "very stiff" in text and "radius scale" in text and "not determined" in text
     # why: multiplying R by e everywhere moves the rod by far less than the noise (RMS, units of L)
     names = analysis["names"]

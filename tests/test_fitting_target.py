@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import fitting
-from fitting import _io
+from fitting import cli
+from jaxrod.io import atomic_write_text
 
 T, N = 6, 5
 
@@ -161,15 +162,27 @@ def test_period_from_spectrum():
     assert abs(est - 0.77) < 1e-3
 
 
-def test_outputs_never_over_the_target(tmp_path):
+def test_outputs_never_over_the_target(tmp_path, capsys):
+    """`jaxrod fit` writes into `<folder of the target>/<stem>_fit` by default and refuses, before
+    fitting, any output folder where an output would replace the target."""
     tgt = _write(tmp_path, _good())
-    assert _io.default_out_dir(tgt) == str(tmp_path / "target_fit")
-    with pytest.raises(_io.OutputPathError):
-        _io.check_out_dir(tgt, tgt)  # --out pointing at the target file
-    named = _write(tmp_path, _good(), name="report.json")  # a target called like an output
-    with pytest.raises(_io.OutputPathError):
-        _io.check_out_dir(tmp_path, named)
-    _io.atomic_write_text(tmp_path / "x.txt", "one")
-    _io.atomic_write_text(tmp_path / "x.txt", "two")
+    # the default folder, seen through the refusal of a file squatting on its name
+    (tmp_path / "target_fit").write_text("not a folder")
+    assert cli.main([str(tgt), "--no-progress"]) == cli.EXIT_BAD_INPUT
+    assert f"{str(tmp_path / 'target_fit')!r} exists and is not a folder" in capsys.readouterr().err
+    # --out pointing at the target file
+    assert cli.main([str(tgt), "--out", str(tgt), "--no-progress"]) == cli.EXIT_BAD_INPUT
+    assert f"`--out` {str(tgt)!r}" in capsys.readouterr().err
+    # a target called like an output, in the output folder
+    named = tmp_path / "report.json"
+    with open(named, "wb") as f:  # np.savez would append ".npz" to the name
+        np.savez(f, **_good())
+    assert fitting.load_target(named).frames == T  # a valid target: refused for its name only
+    assert cli.main([str(named), "--out", str(tmp_path), "--no-progress"]) == cli.EXIT_BAD_INPUT
+    assert "would overwrite the target" in capsys.readouterr().err
+    assert not (tmp_path / "fit.toml").exists()
+    # outputs are written atomically: no temporary file is left behind
+    atomic_write_text(tmp_path / "x.txt", "one")
+    atomic_write_text(tmp_path / "x.txt", "two")
     assert (tmp_path / "x.txt").read_text() == "two"
     assert not [p for p in os.listdir(tmp_path) if p.startswith(".tmp-")]
