@@ -13,7 +13,7 @@ Writes benchmarks/results/work_precision.{md,jsonl,png} (one JSON record per row
 6 minutes on 2 cores with an empty reference cache)::
 
     python -m benchmarks.work_precision                  # all scenes
-    python -m benchmarks.work_precision --quick          # the two appendix scenes
+    python -m benchmarks.work_precision --quick          # the two appendix scenes (*_quick.*)
     python -m benchmarks.work_precision --scenes taper   # re-run scenes, merged into the results
 """
 
@@ -324,7 +324,9 @@ def main(argv=None):
             "sinusoidal",
             "antenna",
         ]
-    run(names, full_names=FULL, out_prefix="work_precision", merge=a.scenes is not None)
+    # --quick writes work_precision_quick.*, never over the full results
+    prefix = "work_precision_quick" if a.quick else "work_precision"
+    run(names, full_names=FULL, out_prefix=prefix, merge=a.scenes is not None)
 
 
 if __name__ == "__main__":
