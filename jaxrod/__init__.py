@@ -29,11 +29,14 @@ from ._scene import Scene as Scene
 from ._scene import Settings as Settings
 from ._scene import check_structure as check_structure
 from ._scheme import AbstractScheme as AbstractScheme
+from ._scheme import Spatial as Spatial
 from ._simulate import Result as Result
 from ._simulate import as_scheme as as_scheme
 from ._simulate import simulate as simulate
 from ._time import AbstractTimeEvaluation as AbstractTimeEvaluation
+from ._time import Auto as Auto
 from ._time import Direct as Direct
+from ._time import Spectral as Spectral
 from ._validity import SimulationError as SimulationError
 from ._validity import Validity as Validity
 

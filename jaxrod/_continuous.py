@@ -20,8 +20,8 @@ import numpy as np
 from . import _drive, _ode, _quadrature
 from ._options import amplitude_factor, default_tolerances
 from ._quadrature import GaussPanels, GridRule
-from ._scheme import AbstractScheme, Evaluation, check_frames, structure_minimum
-from ._time import AbstractTimeEvaluation, Direct
+from ._scheme import AbstractScheme, Spatial, structure_minimum
+from ._time import AbstractTimeEvaluation, Auto
 
 
 class Continuous(AbstractScheme):
@@ -38,7 +38,8 @@ class Continuous(AbstractScheme):
         max_steps: the solver's step budget.
         quadrature: `jaxrod.GaussPanels(nodes=3)` (panels between consecutive output points,
             default) or `jaxrod.GridRule()` (on the output points themselves).
-        time: how frames are evaluated (default `jaxrod.Direct()`).
+        time: how frames are evaluated (default `jaxrod.Auto()`: spectral where the drive is
+            periodic and that is cheaper, else `jaxrod.Direct()`).
 
     Example:
         >>> import diffrax, jaxrod
@@ -51,7 +52,7 @@ class Continuous(AbstractScheme):
     adjoint: diffrax.AbstractAdjoint = diffrax.RecursiveCheckpointAdjoint()
     max_steps: int = eqx.field(static=True, default=16384)
     quadrature: GaussPanels | GridRule = GaussPanels(nodes=3)
-    time: AbstractTimeEvaluation = Direct()
+    time: AbstractTimeEvaluation = Auto()
 
     name: ClassVar[str] = "continuous"
 
@@ -93,7 +94,7 @@ class Continuous(AbstractScheme):
             return dataclasses.replace(self, quadrature=GaussPanels(q.nodes, panels, q.tol))
         return self
 
-    def evaluate(self, scene, s, t, *, outputs, amplitude) -> Evaluation:
+    def spatial(self, scene, s, *, outputs, amplitude) -> Spatial:
         rod, drive = scene.rod, scene.drive
         dtype = s.dtype
         table = _drive.ModeTable.of(drive)
@@ -102,11 +103,7 @@ class Continuous(AbstractScheme):
         n_out = s.shape[0]
         need_r = "r" in outputs or "tip" in outputs
         grid = isinstance(self.quadrature, GridRule)
-        if not need_r:
-            extra = []
-        elif grid:
-            extra = []  # the nodes are the output points themselves
-        else:
+        if need_r and not grid:
             k, p = self.quadrature.nodes, self.quadrature.panels
             edges = jnp.concatenate([jnp.zeros((1,), dtype), s, L[None]])  # (N+2,)
             width = ((edges[1:] - edges[:-1]) / p)[:, None] * jnp.ones((1, p), dtype)  # (N+1, p)
@@ -118,6 +115,8 @@ class Continuous(AbstractScheme):
                 * jnp.asarray(_quadrature.kronrod_unit(k)[0], dtype)[None, None, :]
             )  # (N+1, p, k+1): Kronrod nodes, for the error estimate
             extra = [gx.ravel(), kx.ravel()]
+        else:  # the grid rule's nodes are the output points themselves
+            extra = []
         save = jnp.concatenate([s, *extra, L[None]])
         phi, ode_ok, steps = self.fundamental(rod, omega, save)
         phi_out, phi_end = phi[:n_out], phi[-1]
@@ -133,86 +132,49 @@ class Continuous(AbstractScheme):
         theta_o, kappa_o = _output_coefficients(
             rod, drive.P, s, phi_out, table, y0, omega_modes, m_modes, amplitude
         )
-        trig = _drive.phases(t, omega_modes)
-        th0 = scene.base_angle.astype(dtype)
-        base = scene.base.astype(dtype)[None, None, :]
-        quad_err = time_err = jnp.zeros((), dtype)
-        r_out = tip = None
-        env_nodes = jnp.zeros((), dtype)
+        nodes = check = layout = None
         if need_r and grid:
             # intervals [0, s_0], [s_j, s_j+1], [s_N-1, L] (the end ones of zero width when the
             # outputs include 0 and L), stencils on the outputs
             order, low = self.quadrature.order, self.quadrature.check_order
             zero = jnp.zeros((), dtype)
-            w_hi = _quadrature.grid_weights(s, order, zero, L)
-            w_lo = _quadrature.grid_weights(s, low, zero, L)
-            coef_g = coef_at(s, phi_out)  # (N, k, 2)
-
-            def reduce(v):
-                return jnp.cumsum(_quadrature.grid_apply(v, w_hi, order), axis=-1)
-
-            dirs, th_max, time_err = self.time.directions(t, omega_modes, th0, coef_g, reduce)
-            r_all = base + dirs  # (T, N+1, 2): at s_0..s_N-1, then L
-            r_out, tip = r_all[:, :n_out], r_all[:, -1]
-            frames = check_frames(t.shape[0], _frame_max(th_max, trig, theta_o, th0))
-            th_c = th0 + _drive.theta_series(trig[frames], coef_g)  # (F, G)
-            cos_c, sin_c = jnp.cos(th_c), jnp.sin(th_c)
-            diff = [
-                _quadrature.grid_apply(v, w_hi, order) - _quadrature.grid_apply(v, w_lo, low)
-                for v in (cos_c, sin_c)
-            ]
-            quad_err = jnp.max(jnp.sum(_safe_hypot(*diff), axis=1))
-            env_nodes = jnp.max(_drive.envelope(coef_g))
+            layout = _quadrature.GridLayout(
+                _quadrature.grid_weights(s, order, zero, L),
+                _quadrature.grid_weights(s, low, zero, L),
+                order,
+                low,
+            )
+            nodes = coef_at(s, phi_out)  # (N, k, 2)
         elif need_r:
             split = np.cumsum([n_out, gx.size, kx.size])
-            theta_g = coef_at(gx.ravel(), phi[split[0] : split[1]])  # (G, k, 2)
-            theta_k = coef_at(kx.ravel(), phi[split[1] : split[2]]).reshape(kx.shape + y0.shape[:2])
-            n_int = gx.shape[0]
-
-            def reduce(v):
-                v = v.reshape(v.shape[:-1] + (n_int, p, k))
-                w = gw[(None,) * (v.ndim - 3)]
-                return jnp.cumsum(jnp.sum(jnp.sum(w * v, axis=-1), axis=-1), axis=-1)
-
-            dirs, th_max, time_err = self.time.directions(t, omega_modes, th0, theta_g, reduce)
-            r_all = base + dirs  # at s_0..s_{N-1}, then L
-            r_out, tip = r_all[:, :n_out], r_all[:, -1]
-            frames = check_frames(t.shape[0], _frame_max(th_max, trig, theta_o, th0))
-            th_gc = th0 + _drive.theta_series(trig[frames], theta_g.reshape(gx.shape + (-1, 2)))
-            th_kc = th0 + _drive.theta_series(trig[frames], theta_k)
-            err = _quadrature.kronrod_error(th_gc, th_kc, width[None], k)
-            quad_err = jnp.max(jnp.sum(err, axis=(1, 2)))
-            env_nodes = jnp.max(_drive.envelope(theta_g))
-
-        env_t = jnp.maximum(jnp.max(_drive.envelope(theta_o)), env_nodes)
-        env_k = jnp.max(_drive.envelope(kappa_o))
-        return Evaluation(
-            r=r_out if "r" in outputs else None,
-            theta=th0 + _drive.theta_series(trig, theta_o) if "theta" in outputs else None,
-            kappa=_drive.theta_series(trig, kappa_o) if "kappa" in outputs else None,
-            tip=tip if "tip" in outputs else None,
-            quad_error=quad_err,
-            time_error=time_err,
+            nodes = coef_at(gx.ravel(), phi[split[0] : split[1]])  # (G, k, 2)
+            check = coef_at(kx.ravel(), phi[split[1] : split[2]])
+            layout = _quadrature.PanelLayout(gw, width, k, cumulative=True)
+        amps = [_drive.amplitudes(theta_o)] + ([] if nodes is None else [_drive.amplitudes(nodes)])
+        mode_env = jnp.max(jnp.stack(amps), axis=0)
+        env_t = jnp.max(_drive.envelope(theta_o))
+        if nodes is not None:
+            env_t = jnp.maximum(env_t, jnp.max(_drive.envelope(nodes)))
+        return Spatial(
+            m=table.m,
+            omega_modes=omega_modes,
+            theta0=scene.base_angle.astype(dtype),
+            base=scene.base.astype(dtype),
+            theta_out=theta_o,
+            kappa_out=kappa_o,
+            nodes=nodes,
+            check_nodes=check,
+            layout=layout,
+            n_out=n_out,
+            probe=theta_o,
+            mode_envelope=mode_env,
             max_abs_theta=env_t,
-            max_abs_kappa=env_k,
+            max_abs_kappa=jnp.max(_drive.envelope(kappa_o)),
             bvp_cond=cond,
             ode_ok=ode_ok,
             ode_steps=steps,
             min_structure=structure_minimum(rod, save),
         )
-
-
-def _frame_max(th_max, trig, theta_o, th0):
-    """Largest |θ| per frame: the time evaluation's, or (if it has none) at the outputs."""
-    if th_max is not None:
-        return th_max
-    return jnp.max(jnp.abs(th0 + _drive.theta_series(trig, theta_o)), axis=1)
-
-
-def _safe_hypot(x, y):
-    q = x**2 + y**2
-    pos = q > 0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, q, 1.0)), 0.0)
 
 
 def _output_coefficients(rod, P, s, phi_out, table, y0, omega_modes, m_modes, amplitude):

@@ -141,3 +141,11 @@ def envelope(coef):
     q = jnp.sum(coef**2, axis=-1)
     pos = q > 0
     return jnp.sum(jnp.where(pos, jnp.sqrt(jnp.where(pos, q, 1.0)), 0.0), axis=-1)
+
+
+def amplitudes(coef):
+    r"""Each mode's largest amplitude $|(c_{k,1}, c_{k,2})|$ over the leading axes: `(k,)`."""
+    q = jnp.sum(coef**2, axis=-1)
+    pos = q > 0
+    a = jnp.where(pos, jnp.sqrt(jnp.where(pos, q, 1.0)), 0.0)
+    return jnp.max(a.reshape((-1, a.shape[-1])), axis=0)

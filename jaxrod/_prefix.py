@@ -20,8 +20,8 @@ import numpy as np
 from . import _drive, _ode, _quadrature
 from ._options import amplitude_factor, default_tolerances
 from ._quadrature import GaussPanels
-from ._scheme import AbstractScheme, Evaluation, check_frames, structure_minimum
-from ._time import AbstractTimeEvaluation, Direct
+from ._scheme import AbstractScheme, Spatial, structure_minimum
+from ._time import AbstractTimeEvaluation, Auto
 
 
 class Prefix(AbstractScheme):
@@ -35,7 +35,8 @@ class Prefix(AbstractScheme):
         stepsize_controller, adjoint, max_steps: for a diffrax `solver` only.
         squarings: the number of squarings of the exponential (static); `None`: chosen from the
             data when it is concrete, else the maximum (24).
-        time: how frames are evaluated (default `jaxrod.Direct()`).
+        time: how frames are evaluated (default `jaxrod.Auto()`: spectral where the drive is
+            periodic and that is cheaper, else `jaxrod.Direct()`).
 
     In the prefix scheme a BVP's "L" means the end of each prefix, as in the appendix (its
     `solve_bvp` runs on $[0, s_i]$).
@@ -51,7 +52,7 @@ class Prefix(AbstractScheme):
     adjoint: diffrax.AbstractAdjoint | None = None
     max_steps: int = eqx.field(static=True, default=16384)
     squarings: int | None = eqx.field(static=True, default=None)
-    time: AbstractTimeEvaluation = Direct()
+    time: AbstractTimeEvaluation = Auto()
 
     name: ClassVar[str] = "prefix"
 
@@ -151,15 +152,15 @@ class Prefix(AbstractScheme):
         )
         return phi, jnp.array(True), jnp.array(0)
 
-    def evaluate(self, scene, s, t, *, outputs, amplitude) -> Evaluation:
+    def spatial(self, scene, s, *, outputs, amplitude) -> Spatial:
         rod, drive = scene.rod, scene.drive
         dtype = s.dtype
         k, p = self.quadrature.nodes, self.quadrature.panels
         table = _drive.ModeTable.of(drive)
         omega, omega_modes, m_modes = _drive.frequencies(table, drive.P, dtype)
-        L = rod.length.astype(dtype)
         need_points = any(o in outputs for o in ("r", "theta", "kappa"))
         need_r = "r" in outputs or "tip" in outputs
+        L = rod.length.astype(dtype)
         parts = ([s] if need_points else []) + ([L[None]] if "tip" in outputs else [])
         pts = jnp.concatenate(parts)
         # Unit positions on [0, 1]: Gauss nodes of p panels, their Kronrod nodes, then the end (1).
@@ -169,16 +170,15 @@ class Prefix(AbstractScheme):
             lefts = np.arange(p)[:, None] / p
             unit = np.concatenate([(lefts + ux / p).ravel(), (lefts + kx / p).ravel(), [1.0]])
             offsets = np.concatenate([ux, kx, [1.0]]) / p
-            panels = p
-        else:  # θ, κ only: each prefix's end, no quadrature
-            unit = offsets = np.ones(1)
-            panels = 1
-        if not need_r and self.solver is None:
+            phi, ode_ok, steps = self.fundamental(
+                rod, omega, pts, unit, jnp.asarray(offsets, dtype), p
+            )
+        elif self.solver is None:  # θ, κ only: each prefix's end, no quadrature
             phi = self.propagator(rod, omega, pts, pts[:, None])
             ode_ok, steps = jnp.array(True), jnp.array(0)
         else:
             phi, ode_ok, steps = self.fundamental(
-                rod, omega, pts, unit, jnp.asarray(offsets, dtype), panels
+                rod, omega, pts, np.ones(1), jnp.ones((1,), dtype), 1
             )
         phi_end = phi[:, -1]
         y0, cond = _drive.initial_states(drive, table, phi_end, pts)  # (Np, n_modes, 2, 4)
@@ -189,52 +189,30 @@ class Prefix(AbstractScheme):
         coef = f[:, None, :, None] * _drive.rows(phi, table, y0[:, None], 2)  # (Np, Q, k, 2)
         theta_end = coef[:, -1]
         kappa_end = f[:, :, None] * _drive.rows(phi_end, table, y0, 3)
-
-        trig = _drive.phases(t, omega_modes)
-        th0 = scene.base_angle.astype(dtype)
-        quad_err = time_err = jnp.zeros((), dtype)
-        r_pts = None
+        n_out = s.shape[0] if need_points else 0
+        nodes = check = layout = None
         if need_r:
-            n_p = pts.shape[0]
             n_g = p * k
-            theta_g = coef[:, :n_g]  # (Np, p*k, k, 2)
-            theta_k = coef[:, n_g:-1].reshape((n_p, p, k + 1) + coef.shape[2:])
+            nodes = coef[:, :n_g].reshape((-1,) + coef.shape[2:])  # (Np p k, n_modes, 2)
+            check = coef[:, n_g:-1].reshape((-1,) + coef.shape[2:])  # (Np p (k+1), ...)
             width = (pts / p)[:, None] * jnp.ones((1, p), dtype)
             w = width[..., None] * jnp.asarray(uw, dtype)[None, None, :]  # (Np, p, k)
-
-            def reduce(v):
-                v = v.reshape(v.shape[:-1] + (n_p, p, k))
-                wv = w[(None,) * (v.ndim - 3)] * v
-                return jnp.sum(jnp.sum(wv, axis=-1), axis=-1)
-
-            dirs, th_max, time_err = self.time.directions(
-                t, omega_modes, th0, theta_g.reshape((-1,) + coef.shape[2:]), reduce
-            )
-            r_pts = scene.base.astype(dtype)[None, None, :] + dirs  # (T, Np, 2)
-            if th_max is None:
-                th_max = jnp.max(jnp.abs(th0 + _drive.theta_series(trig, theta_end)), axis=1)
-            frames = check_frames(t.shape[0], th_max)
-            th_gc = th0 + _drive.theta_series(
-                trig[frames], theta_g.reshape((n_p, p, k) + coef.shape[2:])
-            )
-            th_kc = th0 + _drive.theta_series(trig[frames], theta_k)  # (F, Np, p, k+1)
-            err = _quadrature.kronrod_error(th_gc, th_kc, width[None], k)
-            quad_err = jnp.max(jnp.sum(err, axis=-1))
-
-        env_t = jnp.max(_drive.envelope(coef))
-        env_k = jnp.max(_drive.envelope(kappa_end))
-        n_out = s.shape[0] if need_points else 0
-        return Evaluation(
-            r=r_pts[:, :n_out] if "r" in outputs else None,
-            theta=th0 + _drive.theta_series(trig, theta_end[:n_out])
-            if "theta" in outputs
-            else None,
-            kappa=_drive.theta_series(trig, kappa_end[:n_out]) if "kappa" in outputs else None,
-            tip=r_pts[:, -1] if "tip" in outputs else None,
-            quad_error=quad_err,
-            time_error=time_err,
-            max_abs_theta=env_t,
-            max_abs_kappa=env_k,
+            layout = _quadrature.PanelLayout(w, width, k, cumulative=False)
+        return Spatial(
+            m=table.m,
+            omega_modes=omega_modes,
+            theta0=scene.base_angle.astype(dtype),
+            base=scene.base.astype(dtype),
+            theta_out=theta_end[:n_out],
+            kappa_out=kappa_end[:n_out],
+            nodes=nodes,
+            check_nodes=check,
+            layout=layout,
+            n_out=n_out,
+            probe=theta_end,
+            mode_envelope=_drive.amplitudes(coef),
+            max_abs_theta=jnp.max(_drive.envelope(coef)),
+            max_abs_kappa=jnp.max(_drive.envelope(kappa_end)),
             bvp_cond=cond,
             ode_ok=ode_ok,
             ode_steps=steps,

@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -241,3 +242,66 @@ def grid_apply(values, weights, order: int):
     if tail > 0:
         parts.append(values[..., g - order :] @ weights[g + 1 - tail :].T)
     return jnp.concatenate(parts, axis=-1)
+
+
+class PanelLayout(eqx.Module):
+    r"""Gauss panels laid out for the time evaluation: node values `(..., O * p * k)` are reduced
+    to one sum per output (`cumulative`: running sums along the rod, the continuous scheme's
+    intervals; else independent sums, the prefix scheme's $[0, s_i]$)."""
+
+    weights: jax.Array  # (O, p, k) Gauss weights of each panel
+    width: jax.Array  # (O, p) panel widths (for the Kronrod estimate)
+    nodes: int = eqx.field(static=True)
+    cumulative: bool = eqx.field(static=True)
+
+    def reduce(self, v):
+        """`(..., G)` values at the Gauss nodes -> `(..., O)` weighted sums."""
+        o, p, k = self.weights.shape
+        v = v.reshape(v.shape[:-1] + (o, p, k))
+        w = self.weights[(None,) * (v.ndim - 3)]
+        out = jnp.sum(jnp.sum(w * v, axis=-1), axis=-1)
+        return jnp.cumsum(out, axis=-1) if self.cumulative else out
+
+    def error(self, theta_gauss, theta_kronrod):
+        r"""The Gauss–Kronrod estimate of the error of every output, max over the frames given.
+
+        Args:
+            theta_gauss: `(F, G)` $\theta$ at the Gauss nodes; theta_kronrod: `(F, O*p*(k+1))`.
+        """
+        o, p, k = self.weights.shape
+        f = theta_gauss.shape[0]
+        err = kronrod_error(
+            theta_gauss.reshape(f, o, p, k),
+            theta_kronrod.reshape(f, o, p, k + 1),
+            self.width[None],
+            self.nodes,
+        )  # (F, O, p)
+        per_output = jnp.sum(err, axis=-1)
+        if self.cumulative:
+            per_output = jnp.cumsum(per_output, axis=-1)
+        return jnp.max(per_output)
+
+
+class GridLayout(eqx.Module):
+    """The grid rule laid out for the time evaluation: values at the `N` output points are reduced
+    to the running integral at the `N + 1` interval ends (the outputs, then $L$)."""
+
+    w_hi: jax.Array
+    w_lo: jax.Array
+    order: int = eqx.field(static=True)
+    low: int = eqx.field(static=True)
+
+    def reduce(self, v):
+        return jnp.cumsum(grid_apply(v, self.w_hi, self.order), axis=-1)
+
+    def error(self, theta_grid, theta_check=None):
+        """max over frames of the summed |order - low| interval differences (an error bound of the
+        running integral at the tip)."""
+        diff = [
+            grid_apply(x, self.w_hi, self.order) - grid_apply(x, self.w_lo, self.low)
+            for x in (jnp.cos(theta_grid), jnp.sin(theta_grid))
+        ]
+        q = diff[0] ** 2 + diff[1] ** 2
+        pos = q > 0
+        norm = jnp.where(pos, jnp.sqrt(jnp.where(pos, q, 1.0)), 0.0)
+        return jnp.max(jnp.sum(norm, axis=1))

@@ -1,9 +1,10 @@
-r"""What a spatial scheme is: an object that turns a scene into $r$, $\theta$, $\kappa$ at the
-outputs, with the numbers its validity report needs.
+r"""What a spatial scheme is: an object that turns a scene into the $t$-independent coefficients of
+$\theta$ at the outputs and the quadrature nodes (`Spatial`), from which any frames follow.
 
 Two schemes implement it (`jaxrod.Continuous`, `jaxrod.Prefix`). Each owns its options (ODE
-solver, quadrature rule, time evaluation), so no combination of keywords is invalid, and
-`jaxrod.simulate` only dispatches through `scheme.evaluate`.
+solver, quadrature rule, time evaluation), so no combination of keywords is invalid. A simulation
+is two stages: `scheme.spatial(...)` (the ODE, once per scene) and `frames(spatial, t, ...)` (the
+time evaluation and the quadrature, per frame), so work that does not depend on time is done once.
 """
 
 from __future__ import annotations
@@ -18,18 +19,62 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from . import _drive
+
+
+class Spatial(eqx.Module):
+    r"""The $t$-independent part of a simulation: $\theta$'s mode coefficients where they are needed.
+
+    $\theta(\sigma, t) = \theta_0 + \sum_k c_{k1}(\sigma)\cos(\omega_k t) + c_{k2}(\sigma)\sin(\omega_k t)$.
+
+    Attributes:
+        m: the modes' frequency multipliers (static), for the time evaluation.
+        omega_modes: `(k,)` angular frequency $m_k P$ of each mode.
+        theta0, base: the rigid base angle and $r_0$.
+        theta_out, kappa_out: `(N, k, 2)` coefficients of $\theta$ and $\kappa$ at the outputs
+            (None where not requested).
+        nodes: `(G, k, 2)` coefficients at the quadrature nodes (None without `r`/`tip`).
+        check_nodes: `(G', k, 2)` at the nodes of the error estimate's higher-order rule (None
+            for the grid rule, which checks on the same nodes).
+        layout: how node values reduce to the outputs (`reduce`) and the error estimate
+            (`error`).
+        n_out: the number of outputs; with a quadrature the reduced values hold them first and
+            $r(L)$ last.
+        probe: `(P, k, 2)` coefficients where the largest $|\theta|$ of a frame is looked for
+            when the time evaluation does not report it (the outputs; the prefix ends).
+        mode_envelope: `(k,)` the largest amplitude $|(c_{k1}, c_{k2})|$ of each mode over the
+            nodes and outputs (sizes the time evaluation).
+        max_abs_theta, max_abs_kappa, bvp_cond, ode_ok, ode_steps, min_structure: for the
+            validity report.
+    """
+
+    m: tuple[float, ...] = eqx.field(static=True)
+    omega_modes: Float[Array, " k"]
+    theta0: Float[Array, ""]
+    base: Float[Array, " 2"]
+    theta_out: Float[Array, "N k 2"] | None
+    kappa_out: Float[Array, "N k 2"] | None
+    nodes: Float[Array, "G k 2"] | None
+    check_nodes: Float[Array, "H k 2"] | None
+    layout: eqx.Module | None
+    n_out: int = eqx.field(static=True)
+    probe: Float[Array, "P k 2"]
+    mode_envelope: Float[Array, " k"]
+    max_abs_theta: Float[Array, ""]
+    max_abs_kappa: Float[Array, ""]
+    bvp_cond: Float[Array, ""]
+    ode_ok: Bool[Array, ""]
+    ode_steps: Int[Array, ""]
+    min_structure: Float[Array, ""]
+
 
 class Evaluation(eqx.Module):
-    """What a scheme computes for one scene (outputs not requested are `None`).
+    """The frames of one scene (outputs not requested are `None`).
 
     Attributes:
         r, theta, kappa, tip: the outputs, `(T, N, 2)`, `(T, N)`, `(T, N)`, `(T, 2)`.
         quad_error: the quadrature's error estimate (length units).
         time_error: the time evaluation's error estimate (length units).
-        max_abs_theta, max_abs_kappa: bounds over all $t$ (see `jaxrod.Validity`).
-        bvp_cond: the largest BVP condition number (1 without BVP modes).
-        ode_ok, ode_steps: the ODE solver's status and step count.
-        min_structure: the smallest of $R$, $\\rho$, $B$ at the evaluated points.
     """
 
     r: Float[Array, "T N 2"] | None
@@ -38,12 +83,6 @@ class Evaluation(eqx.Module):
     tip: Float[Array, "T 2"] | None
     quad_error: Float[Array, ""]
     time_error: Float[Array, ""]
-    max_abs_theta: Float[Array, ""]
-    max_abs_kappa: Float[Array, ""]
-    bvp_cond: Float[Array, ""]
-    ode_ok: Bool[Array, ""]
-    ode_steps: Int[Array, ""]
-    min_structure: Float[Array, ""]
 
 
 class AbstractScheme(eqx.Module):
@@ -54,8 +93,8 @@ class AbstractScheme(eqx.Module):
     time: eqx.AbstractVar[eqx.Module]
 
     @abc.abstractmethod
-    def evaluate(self, scene, s, t, *, outputs, amplitude) -> Evaluation:
-        """The outputs at points `s` `(N,)` and times `t` `(T,)` (pure, jittable)."""
+    def spatial(self, scene, s, *, outputs, amplitude) -> Spatial:
+        """The $t$-independent coefficients for outputs at points `s` `(N,)` (pure, jittable)."""
         raise NotImplementedError
 
     @abc.abstractmethod
@@ -63,6 +102,11 @@ class AbstractScheme(eqx.Module):
         """This scheme with its data-dependent static choices filled in (host side, before the
         jitted evaluation): e.g. the initial panel count."""
         raise NotImplementedError
+
+    def evaluate(self, scene, s, t, *, outputs, amplitude, time=None) -> Evaluation:
+        """Both stages at once (pure, jittable): `frames(spatial(...), t, ...)`."""
+        sp = self.spatial(scene, s, outputs=outputs, amplitude=amplitude)
+        return frames(sp, t, outputs=outputs, time=self.time if time is None else time)
 
     def quadrature_summary(self) -> tuple[str, int, int]:
         """`(kind, nodes, panels)` for the validity report."""
@@ -94,6 +138,41 @@ def check_frames(t_count: int, theta_max_per_frame, n_spread: int = 8):
     spread = np.unique(np.linspace(0, t_count - 1, min(t_count, n_spread)).astype(int))
     worst = jnp.argmax(theta_max_per_frame)[None]
     return jnp.concatenate([jnp.asarray(spread), worst])
+
+
+def frames(sp: Spatial, t, *, outputs, time) -> Evaluation:
+    """The outputs at times `t` from the $t$-independent coefficients (pure, jittable)."""
+    dtype = sp.omega_modes.dtype
+    trig = _drive.phases(t, sp.omega_modes)
+    quad_err = time_err = jnp.zeros((), dtype)
+    r_out = tip = None
+    if sp.nodes is not None:
+        dirs, th_max, time_err = time.directions(t, sp)
+        r_all = sp.base[None, None, :] + dirs  # (T, O, 2): outputs first, r(L) last
+        r_out, tip = r_all[:, : sp.n_out], r_all[:, -1]
+        if th_max is None:
+            th_max = jnp.max(jnp.abs(sp.theta0 + _drive.theta_series(trig, sp.probe)), axis=1)
+        f = check_frames(t.shape[0], th_max)
+        if hasattr(time, "check"):  # the direct evaluation at the checked frames
+            time_err = jnp.maximum(time_err, time.check(t[f], sp, dirs[f]))
+        th_g = sp.theta0 + _drive.theta_series(trig[f], sp.nodes)  # (F, G)
+        th_k = None
+        if sp.check_nodes is not None:
+            th_k = sp.theta0 + _drive.theta_series(trig[f], sp.check_nodes)
+        quad_err = sp.layout.error(th_g, th_k)
+    theta = kappa = None
+    if "theta" in outputs:
+        theta = sp.theta0 + _drive.theta_series(trig, sp.theta_out)
+    if "kappa" in outputs:
+        kappa = _drive.theta_series(trig, sp.kappa_out)
+    return Evaluation(
+        r=r_out if "r" in outputs else None,
+        theta=theta,
+        kappa=kappa,
+        tip=tip if "tip" in outputs else None,
+        quad_error=quad_err,
+        time_error=time_err,
+    )
 
 
 def structure_minimum(rod, points):

@@ -9,6 +9,7 @@ this module checks the inputs, dispatches, refines the quadrature when asked to,
 
 from __future__ import annotations
 
+import functools
 import math
 
 import equinox as eqx
@@ -29,7 +30,8 @@ from ._options import (
 from ._prefix import Prefix
 from ._profiles import _is_concrete
 from ._scene import Scene, check_structure
-from ._scheme import AbstractScheme
+from ._scheme import AbstractScheme, frames
+from ._time import Auto
 from ._validity import SimulationError, Validity
 
 #: Refinement stops after this many doublings of the panels.
@@ -214,7 +216,17 @@ def simulate(
 
     auto = getattr(scheme.quadrature, "panels", 0) is None
     scheme = scheme.prepared(scene, s_j, concrete=scene_concrete and s_np is not None)
-    res = _run(scene, scheme, s_j, t_j, outputs, amplitude, float(kappa_limit), 0)
+    run = functools.partial(
+        _run,
+        scene,
+        s=s_j,
+        t=t_j,
+        outputs=outputs,
+        amplitude=amplitude,
+        kappa_limit=float(kappa_limit),
+        concrete=concrete,
+    )
+    res = run(scheme, refinements=0)
     if concrete and auto:
         for refinements in range(1, MAX_REFINEMENTS + 1):
             v = res.validity
@@ -227,7 +239,7 @@ def simulate(
             ):
                 break
             scheme = scheme.refined()
-            res = _run(scene, scheme, s_j, t_j, outputs, amplitude, float(kappa_limit), refinements)
+            res = run(scheme, refinements=refinements)
     if throw:
         if concrete:
             if not bool(res.validity.ok):
@@ -247,47 +259,64 @@ def simulate(
     return res
 
 
+def _run(scene, scheme, *, s, t, outputs, amplitude, kappa_limit, concrete, refinements):
+    """One simulation at fixed settings: the spatial stage, the choice of time evaluation (host
+    side, when the coefficients are concrete), the frames."""
+    sp = _spatial(scene, scheme, s, outputs, amplitude)
+    time = scheme.time
+    if concrete and sp.nodes is not None:
+        time = time.resolved(sp, int(t.shape[0]))
+    kind, nodes, panels = scheme.quadrature_summary()
+    if sp.nodes is None:
+        kind, nodes, panels = "none", 0, 0
+    info = (scheme.name, kind, nodes, panels, refinements, getattr(scheme.quadrature, "tol", None))
+    return _frames(scene.rod.length, sp, t, s, time, outputs, amplitude, kappa_limit, info)
+
+
 @eqx.filter_jit
-def _run(scene, scheme, s, t, outputs, amplitude, kappa_limit, refinements) -> Result:
-    ev = scheme.evaluate(scene, s, t, outputs=outputs, amplitude=amplitude)
-    dtype = s.dtype
+def _spatial(scene, scheme, s, outputs, amplitude):
+    return scheme.spatial(scene, s, outputs=outputs, amplitude=amplitude)
+
+
+@eqx.filter_jit
+def _frames(length, sp, t, s, time, outputs, amplitude, kappa_limit, info) -> Result:
+    name, kind, nodes, panels, refinements, tol = info
+    ev = frames(sp, t, outputs=outputs, time=time)
+    dtype = t.dtype
     finite = jnp.array(True)
     for v in (ev.r, ev.theta, ev.kappa, ev.tip):
         if v is not None:
             finite = finite & jnp.all(jnp.isfinite(v))
-    env_t, env_k = ev.max_abs_theta, ev.max_abs_kappa
+    env_t, env_k = sp.max_abs_theta, sp.max_abs_kappa
     finite = finite & jnp.isfinite(env_t) & jnp.isfinite(env_k) & jnp.isfinite(ev.quad_error)
     eps = float(jnp.finfo(dtype).eps)
-    L = scene.rod.length.astype(dtype)
-    tol = getattr(scheme.quadrature, "tol", None)
+    L = length.astype(dtype)
     quad_tol = default_quad_tol(dtype, L) if tol is None else tol
     quad_err = ev.quad_error
-    if "r" in outputs or "tip" in outputs:
+    if sp.nodes is not None:
         # θ itself carries a rounding error ~ eps |θ|, which moves r by up to eps |θ| L; for a
         # huge θ (overflowing growth) cos θ is meaningless and the rule comparison alone could
         # miss it.
         quad_err = jnp.maximum(quad_err, 8 * eps * env_t * L)
-    kind, nodes, panels = scheme.quadrature_summary()
-    if not ("r" in outputs or "tip" in outputs):
-        kind, nodes, panels = "none", 0, 0
+    time_err = jnp.where(jnp.isfinite(ev.time_error), ev.time_error, jnp.inf)
     validity = Validity(
         finite=finite,
-        ode_ok=jnp.asarray(ev.ode_ok),
-        ode_steps=jnp.asarray(ev.ode_steps),
+        ode_ok=jnp.asarray(sp.ode_ok),
+        ode_steps=jnp.asarray(sp.ode_steps),
         quad_error=jnp.where(jnp.isfinite(quad_err), quad_err, jnp.inf),
         quad_tol=jnp.asarray(quad_tol, dtype),
-        bvp_cond=jnp.where(jnp.isfinite(ev.bvp_cond), ev.bvp_cond, jnp.inf).astype(dtype),
+        bvp_cond=jnp.where(jnp.isfinite(sp.bvp_cond), sp.bvp_cond, jnp.inf).astype(dtype),
         bvp_cond_limit=jnp.asarray(bvp_cond_limit(dtype), dtype),
         max_abs_theta=env_t,
         max_abs_kappa=env_k,
         kappa_limit=jnp.asarray(kappa_limit, dtype),
-        min_structure=jnp.asarray(ev.min_structure, dtype),
-        time_error=jnp.asarray(ev.time_error, dtype),
+        min_structure=jnp.asarray(sp.min_structure, dtype),
+        time_error=time_err.astype(dtype),
         quad_nodes=nodes,
         quad_panels=panels,
         quadrature=kind,
         refinements=refinements,
-        time_evaluation=scheme.time.name,
+        time_evaluation="direct" if isinstance(time, Auto) else time.name,
     )
     return Result(
         t=t,
@@ -297,6 +326,6 @@ def _run(scene, scheme, s, t, outputs, amplitude, kappa_limit, refinements) -> R
         kappa=ev.kappa,
         tip=ev.tip,
         validity=validity,
-        scheme=scheme.name,
+        scheme=name,
         amplitude=amplitude,
     )

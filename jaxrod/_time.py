@@ -4,18 +4,35 @@ A scheme reduces the problem to: $\theta$ at quadrature nodes $\sigma_g$ is
 $\theta_0 + \sum_k c_{gk1}\cos(\omega_k t) + c_{gk2}\sin(\omega_k t)$, and the outputs are a
 fixed real-linear map $\mathcal{R}$ (weights, cumulative sums) of $(\cos\theta, \sin\theta)$ at the
 nodes. A time evaluation computes $\mathcal{R}(\cos\theta, \sin\theta)$ at every frame.
+
+- `Direct`: $\theta$, $\cos\theta$, $\sin\theta$ at every node for every frame.
+- `Spectral`: when the drive is periodic (every $m_k$ an integer multiple $n_k m_0$ of a common
+  $m_0$), $e^{i\theta(\sigma, t)}$ is periodic in $t$ with period $2\pi/(m_0 P)$. It is sampled at
+  $M$ points of one period, reduced to the outputs (the map is linear and time-independent, so it
+  commutes with the transform), transformed, and evaluated at any frames by one real matrix
+  product. For one mode the coefficients of $e^{iA\cos\tau}$ are Bessel values $J_n(A)$, which fall
+  off super-exponentially once $|n| > |A|$, so $M$ follows from the modes' amplitudes.
+- `Auto` (the default): spectral where it applies and is cheaper, else direct; the validity report
+  says which ran.
 """
 
 from __future__ import annotations
 
 import abc
-from collections.abc import Callable
+import fractions
+import math
 from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 
 from ._drive import phases, theta_series
+
+#: Harmonic numbers above this make a drive count as non-periodic for the spectral evaluation.
+MAX_HARMONIC = 64
+#: Sample counts the automatic choice rounds up to (each a new compilation).
+SIZE_CLASSES = (16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512, 768, 1024, 1536, 2048)
 
 
 class AbstractTimeEvaluation(eqx.Module):
@@ -24,23 +41,24 @@ class AbstractTimeEvaluation(eqx.Module):
     name: ClassVar[str]
 
     @abc.abstractmethod
-    def directions(self, t, omega_modes, theta0, coef, reduce: Callable):
+    def directions(self, t, spatial):
         r"""The reduced directions at each frame.
 
         Args:
             t: `(T,)` frame times.
-            omega_modes: `(k,)` angular frequency of each mode.
-            theta0: the rigid base angle.
-            coef: `(G, k, 2)` $\theta$ coefficients at the nodes.
-            reduce: a real-linear map `(..., G) -> (..., O)`.
+            spatial: the scheme's `Spatial` coefficients (nodes, layout, frequencies).
 
         Returns:
             `(dirs (T, O, 2), theta_max (T,) or None, error ())`: the reduced (cos, sin), the
-            largest $|\theta|$ over the nodes at each frame (for choosing the frames the
-            quadrature estimate checks; None if not known), and the evaluation's own error
-            estimate in units of length.
+            largest $|\theta|$ over the nodes at each frame (None if not known), and the
+            evaluation's own error estimate in units of length.
         """
         raise NotImplementedError
+
+    def resolved(self, spatial, t_count: int):
+        """The evaluation to run for these coefficients (host side, concrete values): a choice
+        that depends on the data (such as a sample count) is made here."""
+        return self
 
 
 class Direct(AbstractTimeEvaluation):
@@ -49,7 +67,184 @@ class Direct(AbstractTimeEvaluation):
 
     name: ClassVar[str] = "direct"
 
-    def directions(self, t, omega_modes, theta0, coef, reduce):
-        th = theta0 + theta_series(phases(t, omega_modes), coef)  # (T, G)
+    def directions(self, t, spatial):
+        th = spatial.theta0 + theta_series(phases(t, spatial.omega_modes), spatial.nodes)  # (T, G)
+        reduce = spatial.layout.reduce
         dirs = jnp.stack([reduce(jnp.cos(th)), reduce(jnp.sin(th))], axis=-1)
         return dirs, jnp.max(jnp.abs(th), axis=1), jnp.zeros((), th.dtype)
+
+
+def harmonics(m) -> tuple[float, tuple[int, ...]] | None:
+    """`(m0, n)` with `m[k] = n[k] * m0` for integers `n[k] <= MAX_HARMONIC`, or None.
+
+    Rational ratios reduce to a common base: m = (1, 1.5) gives m0 = 0.5, n = (2, 3).
+
+    Example:
+        >>> harmonics((1.0, 1.5))
+        (0.5, (2, 3))
+        >>> harmonics((1.0, 2 ** 0.5)) is None
+        True
+    """
+    ratios = []
+    for mk in m:
+        q = fractions.Fraction(mk / m[0]).limit_denominator(MAX_HARMONIC)
+        if abs(float(q) - mk / m[0]) > 1e-12 * mk / m[0]:
+            return None
+        ratios.append(q)
+    den = math.lcm(*(q.denominator for q in ratios))
+    nums = [q.numerator * (den // q.denominator) for q in ratios]
+    g = math.gcd(*nums)
+    n = tuple(x // g for x in nums)
+    if max(n) > MAX_HARMONIC:
+        return None
+    return m[0] * g / den, n
+
+
+def bessel_terms(amplitude: float, eps: float = 1e-17) -> int:
+    r"""The number of harmonics $j$ of $e^{iA\cos\tau}$ with $|J_j(A)|$ above `eps`.
+
+    Uses $|J_j(A)| \le (A/2)^j / j!$ (a bound for every $j \ge 0$).
+    """
+    a = abs(float(amplitude))
+    if not math.isfinite(a):
+        return -1
+    j, log_term = 0, 0.0
+    log_eps = math.log(eps)
+    half = math.log(a / 2) if a > 0 else -math.inf
+    while True:
+        j += 1
+        log_term += half - math.log(j)
+        if log_term < log_eps and j > a:
+            return j
+        if j > 100000:
+            return -1
+
+
+def samples_needed(spatial, eps: float = 1e-17) -> int | None:
+    """The sample count `M` for the spectral evaluation of these coefficients, or None when it
+    does not apply (non-periodic drive, non-finite amplitudes)."""
+    h = harmonics(spatial.m)
+    if h is None:
+        return None
+    _, n = h
+    amplitudes = np.asarray(spatial.mode_envelope)
+    band = 0
+    for nk, a in zip(n, amplitudes, strict=True):
+        j = bessel_terms(a, eps)
+        if j < 0:
+            return None
+        band += nk * j
+    return 2 * band + 2
+
+
+class Spectral(AbstractTimeEvaluation):
+    r"""Sample one period, transform, evaluate any frames by one real matrix product.
+
+    Needs a periodic drive (every $m_k$ an integer multiple of a common $m_0$, up to
+    `MAX_HARMONIC`). Its error estimate is the largest of: the direct evaluation at the frames the
+    quadrature estimate checks (the frame of largest $|\theta|$ and eight spread ones), and the
+    size of the two highest retained harmonics (the aliased ones, which fall off
+    super-exponentially, are smaller).
+
+    Args:
+        samples: $M$, the samples per period (static). `None`: chosen from the modes' amplitudes
+            (concrete inputs only; under a transformation, pass it).
+    """
+
+    samples: int | None = eqx.field(static=True, default=None)
+
+    name: ClassVar[str] = "spectral"
+
+    def __check_init__(self):
+        if self.samples is not None and not (
+            isinstance(self.samples, (int, np.integer)) and self.samples >= 4
+        ):
+            raise ValueError(f"`samples` must be an integer >= 4 or None, got {self.samples!r}.")
+
+    def resolved(self, spatial, t_count):
+        if self.samples is not None:
+            return self
+        m = samples_needed(spatial)
+        if m is None:
+            raise ValueError(
+                "the spectral time evaluation needs a periodic drive (every m an integer multiple "
+                f"of a common base, at most {MAX_HARMONIC}) and finite amplitudes; got "
+                f"m = {spatial.m}. Use jaxrod.Direct() or jaxrod.Auto()."
+            )
+        return Spectral(_size_class(m))
+
+    def directions(self, t, spatial):
+        h = harmonics(spatial.m)
+        if h is None:
+            raise ValueError(
+                f"the spectral time evaluation needs a periodic drive; got m = {spatial.m}."
+            )
+        if self.samples is None:
+            raise ValueError("`Spectral(samples=None)` must be resolved before it runs.")
+        m0, n = h
+        M = int(self.samples)
+        dtype = spatial.omega_modes.dtype
+        # one period of the base frequency, sampled exactly: omega_k tau_j = 2 pi n_k j / M
+        ph = 2 * np.pi * np.outer(np.arange(M), np.asarray(n, float)) / M  # (M, k)
+        trig = jnp.asarray(np.stack([np.cos(ph), np.sin(ph)], axis=-1), dtype)  # (M, k, 2)
+        th = spatial.theta0 + theta_series(trig, spatial.nodes)  # (M, G)
+        reduce = spatial.layout.reduce
+        rc, rs = reduce(jnp.cos(th)), reduce(jnp.sin(th))  # (M, O) each
+        fc, fs = jnp.fft.rfft(rc, axis=0) / M, jnp.fft.rfft(rs, axis=0) / M  # (K, O)
+        K = fc.shape[0]
+        # real form: x(t) = sum_n w_n (Re F_n cos(n w0 t) - Im F_n sin(n w0 t)), w = 1, 2, ..., 2, 1
+        w = np.full(K, 2.0)
+        w[0] = 1.0
+        if M % 2 == 0:
+            w[-1] = 1.0
+        wj = jnp.asarray(w, dtype)[:, None]
+        coef = jnp.concatenate(
+            [
+                jnp.stack([wj * fc.real, wj * fs.real], axis=-1),
+                jnp.stack([-wj * fc.imag, -wj * fs.imag], axis=-1),
+            ],
+            axis=0,
+        )  # (2K, O, 2)
+        w0 = spatial.omega_modes[0] / n[0]
+        arg = t[:, None] * (w0 * jnp.arange(K, dtype=dtype))[None, :]  # (T, K)
+        basis = jnp.concatenate([jnp.cos(arg), jnp.sin(arg)], axis=1)  # (T, 2K)
+        o = coef.shape[1]
+        dirs = (basis @ coef.reshape(2 * K, 2 * o)).reshape(t.shape[0], o, 2)
+        # the size of the two highest retained harmonics (what is aliased is smaller still)
+        top = jnp.abs(fc[-2:]) + jnp.abs(fs[-2:])  # (2, O)
+        tail = 2.0 * jnp.max(jnp.sum(top, axis=0))
+        del m0
+        return dirs, None, tail
+
+    def check(self, t_check, spatial, dirs_check):
+        """The direct evaluation at frames `t_check` against the spectral one `dirs_check`."""
+        direct, _, _ = Direct().directions(t_check, spatial)
+        d = direct - dirs_check
+        return jnp.max(jnp.sqrt(jnp.sum(d**2, axis=-1)))
+
+
+class Auto(AbstractTimeEvaluation):
+    """`Spectral` where the drive is periodic and it is cheaper (its samples fewer than half the
+    frames), `Direct` otherwise — and `Direct` under a transformation (where the sample count
+    cannot be chosen from the data). The validity report says which ran."""
+
+    name: ClassVar[str] = "auto"
+
+    def resolved(self, spatial, t_count):
+        m = samples_needed(spatial)
+        if m is None:
+            return Direct()
+        m = _size_class(m)
+        if m is None or 2 * m > t_count:
+            return Direct()
+        return Spectral(m)
+
+    def directions(self, t, spatial):
+        return Direct().directions(t, spatial)
+
+
+def _size_class(m: int) -> int | None:
+    for c in SIZE_CLASSES:
+        if c >= m:
+            return c
+    return None

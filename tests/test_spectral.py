@@ -1,0 +1,125 @@
+r"""The spectral time evaluation against the direct one and the independent reference.
+
+For a periodic drive, $e^{i\theta(\sigma, t)}$ is a trigonometric series in $t$; for one mode its
+coefficients are $J_n(A)$, which fall below $10^{-17}$ once $n$ is a little above $A$. With the
+sample count chosen from the amplitudes the spectral result is the direct one up to rounding
+(held to 1e-12 L, where the quadrature tolerance is 1e-10 L), at any times, irregular ones
+included; with too few samples its own error estimate must say so.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from helpers import solve_reference
+
+import jaxrod
+from benchmarks import reference as ref
+
+L = 2.0
+S = np.linspace(0.0, L, 41)
+# irregular times (not on the sampled period), over several periods
+T = np.sort(np.random.default_rng(0).uniform(0.0, 9.0, 57))
+
+
+def _scene(amp, ms=(1.0,)):
+    """A uniform-taper rod with modes at multipliers `ms`; `amp` scales gamma/delta (|theta|)."""
+    rod = jaxrod.Rod(L, radius=jaxrod.Exponential(1.0, -0.3), density=1.5, youngs_modulus=10.0)
+    modes = [
+        jaxrod.Mode(
+            m,
+            amp * np.array([0.0, 1.0, -0.5, 0.2]) / (i + 1),
+            amp * np.array([0.3, 0.0, 0.4, -0.1]) / (i + 1),
+        )
+        for i, m in enumerate(ms)
+    ]
+    return jaxrod.Scene(rod, jaxrod.Drive(1.1, modes))
+
+
+def _with_time(scheme, time):
+    return dataclasses.replace(jaxrod.as_scheme(scheme), time=time)
+
+
+CASES = {
+    "small": (0.05, (1.0,)),
+    "large": (2.0, (1.0,)),  # |theta| of several radians
+    "harmonics": (0.6, (1.0, 2.0, 3.0)),
+    "rational": (0.6, (1.0, 1.5)),  # m0 = 0.5, harmonics 2 and 3
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("scheme", ["continuous", "prefix"])
+def test_spectral_equals_direct(scheme, case):
+    scene = _scene(*CASES[case])
+    spec = jaxrod.simulate(scene, _with_time(scheme, jaxrod.Spectral()), s=S, t=T)
+    direct = jaxrod.simulate(scene, _with_time(scheme, jaxrod.Direct()), s=S, t=T)
+    v = spec.validity
+    assert v.time_evaluation == "spectral" and bool(v.ok), v.report()
+    assert float(v.max_abs_theta) > (1.0 if case == "large" else 0.0)
+    assert float(v.time_error) <= 1e-12 * L
+    assert np.max(np.abs(np.asarray(spec.r) - np.asarray(direct.r))) <= 1e-12 * L
+    assert np.max(np.abs(np.asarray(spec.tip) - np.asarray(direct.tip))) <= 1e-12 * L
+
+
+@pytest.mark.parametrize("scheme", ["continuous", "prefix"])
+def test_spectral_against_the_reference(scheme):
+    """Two harmonics, |theta| ~ 2 rad, irregular times: within the accuracy the direct
+    evaluation holds against the reference (1e-10 L, the quadrature tolerance)."""
+    amp, ms = 1.2, (1.0, 2.0)
+    scene = _scene(amp, ms)
+    got = jaxrod.simulate(scene, _with_time(scheme, jaxrod.Spectral()), s=S, t=T)
+    spec = ref.SceneSpec(
+        length=L,
+        radius=ref.Exponential(1.0, -0.3),
+        density=1.5,
+        youngs_modulus=10.0,
+        P=1.1,
+        modes=tuple(
+            ref.ModeSpec(
+                m,
+                tuple(amp * np.array([0.0, 1.0, -0.5, 0.2]) / (i + 1)),
+                tuple(amp * np.array([0.3, 0.0, 0.4, -0.1]) / (i + 1)),
+            )
+            for i, m in enumerate(ms)
+        ),
+    )
+    want = solve_reference(scheme, spec, S, T)
+    assert np.max(np.abs(np.asarray(got.r) - want.r)) <= 1e-10 * L
+
+
+def test_too_few_samples_are_flagged():
+    """Forced to 8 samples on |theta| of several radians, the aliasing is visible in the error
+    estimate and the result is not valid (never valid and wrong)."""
+    scene = _scene(*CASES["large"])
+    res = jaxrod.simulate(
+        scene, _with_time("continuous", jaxrod.Spectral(8)), s=S, t=T, throw=False
+    )
+    direct = jaxrod.simulate(scene, _with_time("continuous", jaxrod.Direct()), s=S, t=T)
+    true_error = np.max(np.abs(np.asarray(res.r) - np.asarray(direct.r)))
+    assert true_error > 1e-6
+    assert not bool(res.validity.ok) and not bool(res.validity.time_ok)
+    assert float(res.validity.time_error) >= 0.3 * true_error
+    assert any("time evaluation" in p for p in res.validity.problems())
+
+
+def test_auto_chooses_and_says_so():
+    periodic = jaxrod.simulate(_scene(0.3), s=S, t=np.linspace(0, 9, 200))
+    assert periodic.validity.time_evaluation == "spectral"
+    few_frames = jaxrod.simulate(_scene(0.3), s=S, t=T[:5])
+    assert few_frames.validity.time_evaluation == "direct"
+    irrational = jaxrod.simulate(_scene(0.3, (1.0, 2**0.5)), s=S, t=np.linspace(0, 9, 200))
+    assert irrational.validity.time_evaluation == "direct"
+    with pytest.raises(ValueError, match="periodic drive"):
+        jaxrod.simulate(
+            _scene(0.3, (1.0, 2**0.5)), _with_time("prefix", jaxrod.Spectral()), s=S, t=T
+        )
+
+
+def test_harmonics():
+    from jaxrod._time import harmonics  # the helper's own contract
+
+    assert harmonics((5.0,)) == (5.0, (1,))
+    assert harmonics((2.0, 4.0, 6.0)) == (2.0, (1, 2, 3))
+    assert harmonics((1.0, 1.5)) == (0.5, (2, 3))
+    assert harmonics((1.0, 2**0.5)) is None
