@@ -201,9 +201,10 @@ def prefix_fundamental_diffrax(
 def bvp_initial_state(bvp, phi_end):
     r"""The $y(0)$ that meets four two-point conditions, and the condition number of the system.
 
-    Row $j$ of the $4\times4$ system is $e_{k_j}^T$ (condition at 0) or $e_{k_j}^T\Phi(\text{end})$
+    Row $j$ of the $4\times4$ system is $c_j^T$ (condition at 0) or $c_j^T\Phi(\text{end})$
     (condition at the end), since $y(\text{end}) = \Phi(\text{end})\,y(0)$: the ODE is linear, so this
-    is exact (no Newton iteration).
+    is exact (no Newton iteration). For a condition on one derivative, $c_j = e_{k_j}$ and the row
+    is taken by indexing (no arithmetic); a general row (`bvp.orders[j] is None`) is a product.
 
     Args:
         phi_end: `(..., 4, 4)` fundamental matrix at the end.
@@ -213,10 +214,13 @@ def bvp_initial_state(bvp, phi_end):
     """
     eye = jnp.eye(4, dtype=phi_end.dtype)
     rows = []
-    for order, at_end in zip(bvp.orders, bvp.at_end, strict=True):
-        rows.append(
-            phi_end[..., order, :] if at_end else jnp.broadcast_to(eye[order], phi_end.shape[:-1])
-        )
+    for j, (order, at_end) in enumerate(zip(bvp.orders, bvp.at_end, strict=True)):
+        if order is None:
+            c = bvp.rows[j].astype(phi_end.dtype)
+            row = jnp.einsum("k,...kj->...j", c, phi_end) if at_end else c
+        else:
+            row = phi_end[..., order, :] if at_end else eye[order]
+        rows.append(jnp.broadcast_to(row, phi_end.shape[:-1]))
     mat = jnp.stack(rows, axis=-2)
     values = jnp.broadcast_to(bvp.values.astype(phi_end.dtype), mat.shape[:-1])
     y0 = jnp.linalg.solve(mat, values[..., None])[..., 0]

@@ -116,18 +116,24 @@ def _parse_location(loc, name):
 
 
 class BVP(eqx.Module):
-    r"""Four two-point conditions on $b$ (Section 4.5, Appendix A.2): $b^{(k)}(0 \text{ or } L) = v$.
+    r"""Four two-point linear conditions on $y = (b, b', b'', b''')$ (Section 4.5, Appendix A.2).
+
+    Each condition is $b^{(k)}(0 \text{ or } L) = v$, or a general linear row
+    $c \cdot y(0 \text{ or } L) = v$ (e.g. the no-moment condition $b''' - (\rho'/\rho)\,b'' = 0$
+    that `jaxrod.boundary_bvp` makes for a rod of varying density).
 
     Args:
-        conditions: four `(order, "0" | "L", value)` triples, order in 0..3. The appendix's
-            `((0, "0", 0.5), (0, "L", 0.5), (1, "0", 0.0), (1, "L", -2.0))`.
+        conditions: four `(order, "0" | "L", value)` triples, `order` in 0..3 (the appendix's
+            `((0, "0", 0.5), (0, "L", 0.5), (1, "0", 0.0), (1, "L", -2.0))`), or with `order`
+            replaced by four coefficients `(c0, c1, c2, c3)` of $(b, b', b'', b''')$.
 
     In the prefix scheme, "L" means the end of each prefix, as in the appendix (its `solve_bvp`
     runs on $[0, s_i]$).
     """
 
-    orders: tuple[int, ...] = eqx.field(static=True)
+    orders: tuple[int | None, ...] = eqx.field(static=True)  # None: a general row
     at_end: tuple[bool, ...] = eqx.field(static=True)
+    rows: Float[Array, "4 4"]
     values: Float[Array, " 4"]
 
     def __init__(self, conditions):
@@ -136,23 +142,56 @@ class BVP(eqx.Module):
             raise ValueError(
                 f"`bvp` needs exactly four conditions, got {len(conditions)}: {conditions!r}."
             )
-        orders, ends, values = [], [], []
+        dtype = jnp.result_type(float)
+        orders, ends, rows, values = [], [], [], []
         for i, cond in enumerate(conditions):
             if len(cond) != 3:
                 raise ValueError(
                     f"`bvp` condition {i} must be (order, '0' or 'L', value), got {cond!r}."
                 )
             order, loc, value = cond
-            if not (isinstance(order, (int, np.integer)) and 0 <= int(order) <= 3):
-                raise ValueError(f"`bvp` condition {i} order must be 0..3, got {order!r}.")
-            orders.append(int(order))
+            if isinstance(order, (int, np.integer)) and not isinstance(order, bool):
+                if not 0 <= int(order) <= 3:
+                    raise ValueError(f"`bvp` condition {i} order must be 0..3, got {order!r}.")
+                orders.append(int(order))
+                rows.append(jnp.eye(4, dtype=dtype)[int(order)])
+            else:
+                try:
+                    row = jnp.asarray(order, dtype=dtype)
+                except (TypeError, ValueError):
+                    row = None
+                if row is None or row.shape != (4,):
+                    raise ValueError(
+                        f"`bvp` condition {i} must start with an order 0..3 or four coefficients "
+                        f"of (b, b', b'', b'''), got {order!r}."
+                    )
+                if _is_concrete(row):
+                    r = np.asarray(row)
+                    if not (np.all(np.isfinite(r)) and np.any(r != 0)):
+                        raise ValueError(
+                            f"`bvp` condition {i} coefficients must be finite and not all zero, "
+                            f"got {r.tolist()!r}."
+                        )
+                orders.append(None)
+                rows.append(row)
             ends.append(_parse_location(loc, f"bvp condition {i}"))
             values.append(value)
-        if len(set(zip(orders, ends, strict=True))) != 4:
+        pairs = [(o, e) for o, e in zip(orders, ends, strict=True) if o is not None]
+        if len(set(pairs)) != len(pairs):
             raise ValueError(f"`bvp` conditions repeat a (order, location) pair: {conditions!r}.")
+        rows = jnp.stack(rows)
+        if None in orders and _is_concrete(rows):
+            for end in (False, True):
+                at = np.asarray(rows)[[j for j, e in enumerate(ends) if e == end]]
+                if at.shape[0] and np.linalg.matrix_rank(at) < at.shape[0]:
+                    raise ValueError(
+                        f"`bvp` conditions at {'L' if end else '0'} are linearly dependent: "
+                        f"{conditions!r}."
+                    )
         self.orders = tuple(orders)
         self.at_end = tuple(ends)
-        self.values = jnp.stack([jnp.asarray(v, dtype=jnp.result_type(float)) for v in values])
+        self.rows = rows
+        self.values = jnp.stack([jnp.asarray(v, dtype=dtype) for v in values])
 
 
 class Mode(eqx.Module):

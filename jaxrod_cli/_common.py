@@ -10,8 +10,8 @@ EXIT_BAD_INPUT = 2
 EXIT_INVALID = 3
 
 
-def solve_options(p):
-    """`--set`, `--scheme`, `--amplitude`, `--points`, `--frames`, `--t-end`."""
+def set_option(p):
+    """`--set TABLE.KEY=VALUE` (repeatable)."""
     p.add_argument(
         "--set",
         action="append",
@@ -21,6 +21,11 @@ def solve_options(p):
         "e.g. --set rod.b_prime=zero --set rod.youngs_modulus=1.2e4 "
         "--set 'rod.radius=\"10*exp(-s)\"'; repeatable",
     )
+
+
+def solve_options(p):
+    """`--set`, `--scheme`, `--amplitude`, `--points`, `--frames`, `--t-end`."""
+    set_option(p)
     p.add_argument("--scheme", choices=("continuous", "prefix"), help="spatial scheme")
     p.add_argument(
         "--amplitude",

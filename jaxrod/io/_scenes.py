@@ -59,7 +59,7 @@ _SECTIONS = {
     "compare": ("rod", "value", "notes"),
     "metrics": ("distance_until", "notes"),
 }
-_MODE_KEYS = ("m", "gamma", "delta", "bvp", "bvp_sin")
+_MODE_KEYS = ("m", "gamma", "delta", "bvp", "bvp_sin", "base", "end")
 _SOLVE_DEFAULTS = {
     "scheme": "continuous",
     "amplitude": "equation",
@@ -259,6 +259,47 @@ def _check_positive_profile(ctx: _Ctx, spec, key: str, length: float):
         )
 
 
+_ENDS = ("clamped", "pinned", "free", "sliding")
+_DRIVEN_KEYS = {"heaved": "amplitude", "pitched": "angle"}
+
+
+def _end(ctx: _Ctx, value, key: str):
+    """A physical end: a kind string, or `{ heaved = h }` / `{ pitched = angle }` (+ `phase`)."""
+    if isinstance(value, str):
+        if value not in _ENDS:
+            hint = _close_match(value, _ENDS + tuple(_DRIVEN_KEYS))
+            ctx.fail(
+                key,
+                f"must be one of {', '.join(map(repr, _ENDS))} or a driven end "
+                f"{{ heaved = h }} / {{ pitched = angle }}, got {value!r}{hint}",
+            )
+        return value
+    if isinstance(value, dict):
+        driven = [k for k in value if k in _DRIVEN_KEYS]
+        if len(driven) != 1:
+            ctx.fail(
+                key,
+                "a driven end is a table with exactly one of `heaved` (the transverse amplitude) "
+                f"or `pitched` (the angle, radians), and optionally `phase`; got {_show(value)}",
+            )
+        ctx.keys(value, (driven[0], "phase"), key)
+        out = {driven[0]: ctx.number(value[driven[0]], f"{key}.{driven[0]}")}
+        if "phase" in value:
+            out["phase"] = ctx.number(value["phase"], f"{key}.phase")
+        return out
+    ctx.fail(key, f'must be a string such as "clamped" or a driven-end table, got {_show(value)}')
+
+
+def _build_end(spec):
+    from .._boundary import Heaved, Pitched
+
+    if isinstance(spec, str):
+        return spec
+    if "heaved" in spec:
+        return Heaved(spec["heaved"], spec.get("phase", 0.0))
+    return Pitched(spec["pitched"], spec.get("phase", 0.0))
+
+
 def _mode(ctx: _Ctx, value, key: str) -> dict:
     ctx.table(value, key)
     ctx.keys(value, _MODE_KEYS, key)
@@ -266,6 +307,23 @@ def _mode(ctx: _Ctx, value, key: str) -> dict:
         ctx.fail(f"{key}.m", "missing (the mode's frequency multiplier, e.g. m = 5)")
     out: dict[str, Any] = {"m": ctx.number(value["m"], f"{key}.m", positive=True)}
     has_ivp = "gamma" in value or "delta" in value
+    if "base" in value or "end" in value:
+        for other in ("gamma", "delta", "bvp", "bvp_sin"):
+            if other in value:
+                ctx.fail(
+                    key,
+                    f"give physical ends (`base`, `end`) or `{other}`, not both",
+                )
+        out["base"] = _end(ctx, value.get("base", "clamped"), f"{key}.base")
+        out["end"] = _end(ctx, value.get("end", "free"), f"{key}.end")
+        if isinstance(out["base"], str) and isinstance(out["end"], str):
+            ctx.fail(
+                key,
+                f"base = {out['base']!r} and end = {out['end']!r} are both undriven: the only "
+                "response is theta = 0. Drive an end, e.g. base = { heaved = 0.1 } or "
+                "base = { pitched = 0.05 } (`jaxrod modes` gives the free vibrations)",
+            )
+        return out
     if "bvp" in value:
         if has_ivp:
             ctx.fail(key, "give either `gamma` and `delta` (initial values) or `bvp`, not both")
@@ -279,7 +337,8 @@ def _mode(ctx: _Ctx, value, key: str) -> dict:
         if name not in value:
             ctx.fail(
                 f"{key}.{name}",
-                "missing: a mode needs `gamma` and `delta` (b, b', b'', b''' at s = 0), or `bvp`",
+                "missing: a mode needs `gamma` and `delta` (b, b', b'', b''' at s = 0), `bvp`, "
+                "or physical ends `base` and `end`",
             )
         out[name] = ctx.vector(value[name], f"{key}.{name}", 4)
     return out
@@ -362,7 +421,19 @@ class SceneSpec:
             )
             modes = []
             for mode in self.data["drive"]["modes"]:
-                if "bvp" in mode:
+                if "base" in mode:
+                    from .._boundary import boundary_mode
+
+                    modes.append(
+                        boundary_mode(
+                            the_rod,
+                            mode["m"],
+                            self.data["drive"]["P"],
+                            _build_end(mode["base"]),
+                            _build_end(mode["end"]),
+                        )
+                    )
+                elif "bvp" in mode:
                     bvp = BVP([tuple(c) for c in mode["bvp"]])
                     sin = mode.get("bvp_sin")
                     bvp_sin = None if sin is None else BVP([tuple(c) for c in sin])
@@ -388,6 +459,14 @@ class SceneSpec:
             )
         except ValueError as err:
             raise SceneError(self.source, "", str(err)) from err
+
+    def physical_ends(self):
+        """`(base, end)` of the first mode with physical ends (strings, or `jaxrod.Heaved` /
+        `jaxrod.Pitched` for driven ends), or None if no mode has them."""
+        for mode in self.data["drive"]["modes"]:
+            if "base" in mode:
+                return _build_end(mode["base"]), _build_end(mode["end"])
+        return None
 
     def replace_solve(self, **overrides) -> SceneSpec:
         """A copy with `[solve]` keys replaced (None values are ignored), validated again."""
@@ -620,6 +699,20 @@ def scene_from_dict(data: dict, source: str = "<dict>") -> SceneSpec:
     }
     if "base_angle" in solve:  # a rigid rotation of the rod about its base (radians)
         out["solve"]["base_angle"] = ctx.number(solve["base_angle"], "solve.base_angle")
+    for i, mode in enumerate(out["drive"]["modes"]):
+        # physical ends translate into conditions on b by (4.9), for one solve on [0, L]
+        if "base" in mode and out["solve"]["amplitude"] != "equation":
+            ctx.fail(
+                f"drive.modes[{i}].base",
+                "physical ends need solve.amplitude = \"equation\" (theta = -b''/(m^2 P^2 rho), "
+                f"4.9), got {out['solve']['amplitude']!r}",
+            )
+        if "base" in mode and out["solve"]["scheme"] != "continuous":
+            ctx.fail(
+                f"drive.modes[{i}].base",
+                'physical ends need solve.scheme = "continuous" (in the prefix scheme "L" '
+                f"is the end of each prefix), got {out['solve']['scheme']!r}",
+            )
 
     if "compare" in data:
         compare = ctx.table(data["compare"], "compare")

@@ -1,0 +1,325 @@
+r"""Physical end conditions of the rod, translated once into linear conditions on $b$.
+
+The model's unknown is $b$, the Fourier coefficient of the normal force $n_1$ (3.18), for one
+angular frequency $\omega = mP$: $n_1 = b_1\cos\omega t + b_2\sin\omega t$. The physical
+quantities at an end follow from the seed's equations, linearised for small $\theta$ as everywhere
+in the model:
+
+- **Displacement.** The $\mathbf d_1$ component of (3.7) is $\partial_s n_1 = \rho\,\partial_t^2 y$
+  with $y$ the transverse displacement ($y = \int_0^s\theta\,ds'$ plus the base's own motion, from
+  (3.6)); its Fourier coefficient is $y = -b'/(\omega^2\rho)$. So **position fixed** ($y = 0$)
+  $\iff b' = 0$, and a prescribed displacement $y = h$ is $b' = -\omega^2\rho\,h$.
+- **Angle.** (3.28)/(4.9): $\theta = -b''/(\omega^2\rho)$ ($\rho$ pointwise, Section 5.3). So
+  **angle fixed** ($\theta = 0$) $\iff b'' = 0$, and a prescribed angle $\theta = \alpha$ is
+  $b'' = -\omega^2\rho\,\alpha$.
+- **Shear.** $n_1$ is the shear force: **no shear** ($n_1 = 0$) $\iff b = 0$.
+- **Moment.** The bending moment is $B\,\partial_s\theta$ (the $\mathbf d_2$ couple of (3.13),
+  $u_2 = \theta'$). With $\theta = -b''/(\omega^2\rho)$ and $\rho$ pointwise,
+  $\theta' = -(b'''\rho - b''\rho')/(\omega^2\rho^2)$, so **no moment** ($\theta' = 0$)
+  $\iff b''' - (\rho'/\rho)\,b'' = 0$, i.e. $b''' = 0$ where $\rho$ is constant. (This is the
+  curvature the simulator reports, `kappa`, set to zero.)
+
+Each end has two conditions:
+
+- `"clamped"`: $y = 0$, $\theta = 0$: $b' = 0$, $b'' = 0$;
+- `"pinned"`: $y = 0$, no moment: $b' = 0$, $b''' - (\rho'/\rho)b'' = 0$;
+- `"free"`: no shear, no moment: $b = 0$, $b''' - (\rho'/\rho)b'' = 0$;
+- `"sliding"`: $\theta = 0$, no shear: $b'' = 0$, $b = 0$;
+- `Heaved(h, phase)`: $y = h\cos(\omega t - \phi)$, $\theta = 0$: $b'' = 0$ and
+  $b' = -\omega^2\rho h\cos\phi$ for the cos component $b_1$, $-\omega^2\rho h\sin\phi$ for the
+  sin component $b_2$;
+- `Pitched(a, phase)`: $y = 0$, $\theta = a\cos(\omega t - \phi)$: $b' = 0$ and
+  $b'' = -\omega^2\rho a\cos\phi$ ($b_1$), $-\omega^2\rho a\sin\phi$ ($b_2$).
+
+A driven end is a clamped end that is moved: with its drive off it is `"clamped"`. The cos
+component $b_1$ and the sin component $b_2$ share the operator and the rows; only the values of a
+driven end differ (since $h\cos(\omega t - \phi) = h\cos\phi\cos\omega t + h\sin\phi\sin\omega t$).
+
+These are the classical conditions of a beam with rotary inertia: for uniform $\rho$ the model is
+$(B y'')'' = \omega^2(\rho y - (\rho I y')')$ in $y$, whose free end has $B y'' = 0$ and
+$(B y'')' + \omega^2\rho I y' = 0$, i.e. $\theta' = 0$ and $n_1 = 0$ above (3.16).
+
+The simulator draws $r = r_0 + \int_0^s(\cos\theta, \sin\theta)\,ds'$ with the base fixed at $r_0$:
+for a heaved base, $r$ is the rod seen from its moving base; the displacement of the rod itself is
+$y$ above. Physical conditions assume the equation's amplitude (4.9) and the continuous scheme
+(in the prefix scheme "L" is the end of each prefix).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._profiles import _is_concrete, _scalar
+from ._scene import BVP, Mode, Rod
+
+KINDS = ("clamped", "pinned", "free", "sliding")
+DRIVEN = ("heaved", "pitched")
+
+
+def _finite(value, name):
+    if _is_concrete(value):
+        v = float(np.asarray(value))
+        if not np.isfinite(v):
+            raise ValueError(f"`{name}` must be finite, got {v!r}.")
+
+
+class Heaved(eqx.Module):
+    r"""A clamped end moved sideways: $y = h\cos(\omega t - \phi)$, $\theta = 0$.
+
+    Args:
+        amplitude: $h$, the transverse displacement amplitude (length units).
+        phase: $\phi$ (radians, default 0).
+    """
+
+    amplitude: Float[Array, ""]
+    phase: Float[Array, ""]
+
+    def __init__(self, amplitude, phase=0.0):
+        self.amplitude = _scalar(amplitude, "amplitude")
+        self.phase = _scalar(phase, "phase")
+        _finite(self.amplitude, "amplitude")
+        _finite(self.phase, "phase")
+
+
+class Pitched(eqx.Module):
+    r"""An end held in place and rotated: $y = 0$, $\theta = a\cos(\omega t - \phi)$.
+
+    Args:
+        angle: $a$, the angle amplitude (radians).
+        phase: $\phi$ (radians, default 0).
+    """
+
+    angle: Float[Array, ""]
+    phase: Float[Array, ""]
+
+    def __init__(self, angle, phase=0.0):
+        self.angle = _scalar(angle, "angle")
+        self.phase = _scalar(phase, "phase")
+        _finite(self.angle, "angle")
+        _finite(self.phase, "phase")
+
+
+def as_end(end, name="end"):
+    """A validated end: one of `KINDS` (a string), a `Heaved` or a `Pitched`."""
+    if isinstance(end, (Heaved, Pitched)):
+        return end
+    if isinstance(end, str) and end.strip().lower() in KINDS:
+        return end.strip().lower()
+    raise ValueError(
+        f"`{name}` must be one of {', '.join(map(repr, KINDS))}, a jaxrod.Heaved(amplitude) or a "
+        f"jaxrod.Pitched(angle), got {end!r}."
+    )
+
+
+def parse_boundary(boundary) -> tuple:
+    """`"clamped-free"` or `(base, end)` into two validated ends."""
+    if isinstance(boundary, str):
+        parts = boundary.strip().lower().split("-")
+        if len(parts) != 2:
+            raise ValueError(
+                f"`boundary` must look like 'clamped-free' (base-end, each one of "
+                f"{', '.join(KINDS)}), got {boundary!r}."
+            )
+        return as_end(parts[0], "boundary"), as_end(parts[1], "boundary")
+    try:
+        base, end = boundary
+    except (TypeError, ValueError) as err:
+        raise ValueError(
+            f"`boundary` must be a string such as 'clamped-free' or a (base, end) pair, got "
+            f"{boundary!r}."
+        ) from err
+    return as_end(base, "boundary"), as_end(end, "boundary")
+
+
+def homogeneous(end) -> str:
+    """The kind of an end with its drive switched off (a driven end is clamped)."""
+    return "clamped" if isinstance(end, (Heaved, Pitched)) else end
+
+
+def end_name(end) -> str:
+    if isinstance(end, Heaved):
+        return "heaved"
+    if isinstance(end, Pitched):
+        return "pitched"
+    return end
+
+
+def _density_log_slope(rod: Rod, s):
+    r"""$(\rho(s), \rho'(s)/\rho(s))$ at scalar `s` ($\rho'$ by autodiff of the profile)."""
+    rho, drho = jax.jvp(rod.density, (s,), (jnp.ones_like(s),))
+    return rho, drho / rho
+
+
+def kind_code(end) -> int:
+    """The index of an end's homogeneous kind in `KINDS` (a driven end is clamped)."""
+    return KINDS.index(homogeneous(as_end(end)))
+
+
+def homogeneous_rows(rod: Rod, code, at_end: bool):
+    r"""Rows `(2, 4)` and null-space basis `(4, 2)` of the homogeneous conditions of one end.
+
+    `code` indexes `KINDS` and may be a traced integer (one compiled solve serves every boundary
+    pair). With $g = \rho'/\rho$ at the end, the no-moment row is $m = (0, 0, -g, 1)/\sqrt{1+g^2}$,
+    and $\hat m = (0, 0, 1, g)/\sqrt{1+g^2}$ completes the null space:
+    clamped: rows $e_1, e_2$, null $e_0, e_3$; pinned: $e_1, m$ / $e_0, \hat m$;
+    free: $e_0, m$ / $e_1, \hat m$; sliding: $e_2, e_0$ / $e_1, e_3$.
+    """
+    dtype = jnp.result_type(float)
+    s = rod.length.astype(dtype) if at_end else jnp.zeros((), dtype)
+    _, g = _density_log_slope(rod, s)
+    zero, one = jnp.zeros((), dtype), jnp.ones((), dtype)
+    e = jnp.eye(4, dtype=dtype)
+    norm = jnp.sqrt(1 + g**2)
+    m = jnp.stack([zero, zero, -g, one]) / norm  # the no-moment row
+    m_hat = jnp.stack([zero, zero, one, g]) / norm  # orthogonal to m within (b'', b''')
+    rows = jnp.stack(
+        [
+            jnp.stack([e[1], e[2]]),  # clamped
+            jnp.stack([e[1], m]),  # pinned
+            jnp.stack([e[0], m]),  # free
+            jnp.stack([e[2], e[0]]),  # sliding
+        ]
+    )
+    null = jnp.stack(
+        [
+            jnp.stack([e[0], e[3]], axis=-1),
+            jnp.stack([e[0], m_hat], axis=-1),
+            jnp.stack([e[1], m_hat], axis=-1),
+            jnp.stack([e[1], e[3]], axis=-1),
+        ]
+    )
+    return rows[code], null[code]
+
+
+def end_rows(rod: Rod, omega, end, at_end: bool):
+    r"""The two conditions of one end: `rows (2, 4)`, `values (2, 2)` and `null (4, 2)`.
+
+    Row $j$ is the unit vector $c_j$ of the condition $c_j\cdot(b, b', b'', b''') = v_j$ at the end;
+    `values[j]` is $v_j$ for the cos and the sin component. `null` spans the solutions of the
+    homogeneous conditions ($c_j\cdot y = 0$), which is what a free vibration starts from.
+    """
+    end = as_end(end)
+    dtype = jnp.result_type(float)
+    rows, null = homogeneous_rows(rod, kind_code(end), at_end)
+    s = rod.length.astype(dtype) if at_end else jnp.zeros((), dtype)
+    rho = rod.density(s)
+    values = jnp.zeros((2, 2), dtype)
+    w2 = jnp.asarray(omega, dtype) ** 2
+    if isinstance(end, Heaved):
+        v = -w2 * rho * end.amplitude
+        values = values.at[0].set(jnp.stack([v * jnp.cos(end.phase), v * jnp.sin(end.phase)]))
+    elif isinstance(end, Pitched):
+        v = -w2 * rho * end.angle
+        values = values.at[1].set(jnp.stack([v * jnp.cos(end.phase), v * jnp.sin(end.phase)]))
+    return rows, values, null
+
+
+def end_drive(end) -> np.ndarray:
+    """A driven end as numbers `(heave amplitude, angle, phase)`; zeros for an undriven end."""
+    end = as_end(end)
+    if isinstance(end, Heaved):
+        return jnp.stack([end.amplitude, jnp.zeros_like(end.amplitude), end.phase])
+    if isinstance(end, Pitched):
+        return jnp.stack([jnp.zeros_like(end.angle), end.angle, end.phase])
+    return jnp.zeros(3, jnp.result_type(float))
+
+
+def drive_values(rod: Rod, omega, drive, at_end: bool):
+    r"""`values (2, 2)` (row, cos/sin) of an end with `drive = (h, a, phase)` (see `end_drive`).
+
+    For the rows of a clamped end ($b'$, $b''$): $b' = -\omega^2\rho h$ and $b'' = -\omega^2\rho a$,
+    times $(\cos\phi, \sin\phi)$; zero for an undriven end (its conditions are homogeneous).
+    """
+    dtype = jnp.result_type(float)
+    s = rod.length.astype(dtype) if at_end else jnp.zeros((), dtype)
+    scale = -(jnp.asarray(omega, dtype) ** 2) * rod.density(s)
+    phase = jnp.stack([jnp.cos(drive[2]), jnp.sin(drive[2])])
+    return scale * jnp.stack([drive[0] * phase, drive[1] * phase])
+
+
+def boundary_bvp(rod: Rod, omega, base="clamped", end="free") -> tuple[BVP, BVP]:
+    r"""The `jaxrod.BVP`s of a rod with physical end conditions, for the cos and the sin component.
+
+    See the module docstring for the translation (position fixed $\iff b' = 0$, angle fixed
+    $\iff b'' = 0$, no shear $\iff b = 0$, no moment $\iff b''' - (\rho'/\rho)b'' = 0$).
+
+    Args:
+        rod: the `jaxrod.Rod` (its density at the ends enters the rows and the driven values).
+        omega: the angular frequency $\omega = mP$ of the mode.
+        base: the end at $s = 0$: `"clamped"`, `"pinned"`, `"free"`, `"sliding"`,
+            `jaxrod.Heaved(h)` or `jaxrod.Pitched(angle)`.
+        end: the end at $s = L$, likewise.
+
+    Returns:
+        `(bvp_cos, bvp_sin)` for $b_1$ and $b_2$ (`jaxrod.Mode(m, bvp=..., bvp_sin=...)`).
+
+    The values hold $\omega$ and $\rho$ at the ends as they were: build the BVP again when changing
+    $P$ or the density (e.g. in a fit).
+
+    Example:
+        >>> import jaxrod
+        >>> rod = jaxrod.Rod(1.0, radius=0.05, density=1.0, youngs_modulus=1e4)
+        >>> bvp_cos, bvp_sin = jaxrod.boundary_bvp(rod, 3.0, jaxrod.Heaved(0.1), "free")
+        >>> [float(v) for v in bvp_cos.values]
+        [-0.9, 0.0, 0.0, 0.0]
+    """
+    if not isinstance(rod, Rod):
+        raise ValueError(f"`rod` must be a jaxrod.Rod, got {type(rod).__name__}.")
+    base, end = as_end(base, "base"), as_end(end, "end")
+    if _is_concrete(omega):
+        w = np.asarray(omega, dtype=float)
+        if w.shape != () or not (np.isfinite(w) and w > 0):
+            raise ValueError(f"`omega` must be a positive finite number, got {omega!r}.")
+    rows0, values0, _ = end_rows(rod, omega, base, at_end=False)
+    rows1, values1, _ = end_rows(rod, omega, end, at_end=True)
+    out = []
+    for k in range(2):
+        conds = [(_order_or_row(rows0[j]), "0", values0[j, k]) for j in range(2)] + [
+            (_order_or_row(rows1[j]), "L", values1[j, k]) for j in range(2)
+        ]
+        out.append(BVP(conds))
+    return out[0], out[1]
+
+
+def _order_or_row(row):
+    """A unit row $e_k$ as the order `k` (so the BVP indexes, as a raw `bvp` does), else the row."""
+    if _is_concrete(row):
+        r = np.asarray(row)
+        nz = np.flatnonzero(r)
+        if nz.size == 1 and r[nz[0]] == 1.0:
+            return int(nz[0])
+    return row
+
+
+def boundary_mode(rod: Rod, m, P, base="clamped", end="free") -> Mode:
+    r"""A `jaxrod.Mode` with multiplier $m$ whose $b_1$, $b_2$ meet physical end conditions.
+
+    Args:
+        rod: the rod.
+        m: the mode's frequency multiplier ($\omega = mP$).
+        P: the drive's frequency $P$ (the same as the scene's `Drive(P=...)`).
+        base, end: as in `jaxrod.boundary_bvp`.
+
+    Returns:
+        `jaxrod.Mode(m, bvp=bvp_cos, bvp_sin=bvp_sin)`.
+
+    Example:
+        >>> import jaxrod
+        >>> rod = jaxrod.Rod(1.0, radius=0.05, density=1.0, youngs_modulus=1e4)
+        >>> mode = jaxrod.boundary_mode(rod, 1.0, 3.0, base=jaxrod.Pitched(0.05), end="free")
+        >>> scene = jaxrod.Scene(rod, jaxrod.Drive(3.0, [mode]))
+    """
+    base, end = as_end(base, "base"), as_end(end, "end")
+    if not isinstance(base, (Heaved, Pitched)) and not isinstance(end, (Heaved, Pitched)):
+        raise ValueError(
+            f"`base` = {base!r} and `end` = {end!r} are both undriven: the only response is "
+            "theta = 0 (a natural frequency makes it singular). Drive an end with "
+            "jaxrod.Heaved(h) or jaxrod.Pitched(angle); `jaxrod.natural_frequencies` gives the "
+            "free vibrations."
+        )
+    bvp_cos, bvp_sin = boundary_bvp(rod, float(m) * P, base, end)
+    return Mode(m, bvp=bvp_cos, bvp_sin=bvp_sin)

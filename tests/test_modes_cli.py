@@ -1,0 +1,137 @@
+"""Physical ends in scene files, and `jaxrod modes` (in-process, on the README's tapered rod)."""
+
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+import jaxrod
+from jaxrod.io import SceneError, read_scene, scene_from_toml
+
+ROOT = Path(__file__).resolve().parents[1]
+TAPERED = ROOT / "docs" / "tapered_heave.toml"
+
+SCENE = """
+[rod]
+length = 1.0
+radius = 0.05
+youngs_modulus = 1e3
+[drive]
+P = 0.5
+modes = [{ m = 1, base = MODE_BASE, end = MODE_END }]
+"""
+
+
+def _scene(base="{ heaved = 0.01 }", end='"free"', extra=""):
+    return SCENE.replace("MODE_BASE", base).replace("MODE_END", end) + extra
+
+
+def test_physical_ends_in_a_scene_file():
+    spec = scene_from_toml(_scene("{ pitched = 0.05, phase = 0.3 }", '"pinned"'))
+    assert spec.data["drive"]["modes"][0] == {
+        "m": 1.0,
+        "base": {"pitched": 0.05, "phase": 0.3},
+        "end": "pinned",
+    }
+    again = scene_from_toml(spec.to_toml())  # the resolved TOML reads back to the same scene
+    assert again.data == spec.data
+    mode = spec.build().drive.modes[0]
+    # pitched base: b'(0) = 0, b''(0) = -w^2 rho a (cos phase, sin phase); pinned end: homogeneous
+    w2 = 0.5**2
+    np.testing.assert_allclose(np.asarray(mode.bvp.values), [0, -w2 * 0.05 * np.cos(0.3), 0, 0])
+    np.testing.assert_allclose(np.asarray(mode.bvp_sin.values), [0, -w2 * 0.05 * np.sin(0.3), 0, 0])
+    assert mode.bvp.orders == (1, 2, 1, 3)  # uniform density: b''' = 0 is an order
+    # the end defaults to free, the base to clamped
+    spec = scene_from_toml(
+        SCENE.replace(", end = MODE_END", "").replace("MODE_BASE", "{ heaved = 0.1 }")
+    )
+    assert spec.data["drive"]["modes"][0]["end"] == "free"
+
+
+@pytest.mark.parametrize(
+    "text, key, message",
+    [
+        (_scene(end='"fre"'), "drive.modes[0].end", "did you mean `free`"),
+        (_scene(base='"clamped"'), "drive.modes[0]", "both undriven"),
+        (_scene(base="{ heaved = 0.1, pitched = 0.1 }"), "drive.modes[0].base", "exactly one"),
+        (_scene(base="{ heaved = 0.1, phse = 1 }"), "drive.modes[0].base.phse", "did you mean"),
+        (_scene(base='{ heaved = "x" }'), "drive.modes[0].base.heaved", "must be a number"),
+        (_scene(extra='[solve]\nscheme = "prefix"\n'), "drive.modes[0].base", "continuous"),
+        (_scene(extra='[solve]\namplitude = "appendix"\n'), "drive.modes[0].base", "equation"),
+        (_scene().replace("end = ", "gamma = [1, 0, 0, 0], end = "), "drive.modes[0]", "not both"),
+    ],
+)
+def test_bad_physical_ends_name_the_file_and_key(text, key, message):
+    with pytest.raises(SceneError, match=message) as err:
+        scene_from_toml(text, "my.toml")
+    assert err.value.key == key and err.value.source == "my.toml"
+
+
+def run_main(capsys, *args):
+    import jaxrod_cli as cli
+
+    code = cli.main([str(a) for a in args])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_modes_command_bad_input(capsys):
+    for args in (
+        ["--response", "lin:5:1:10"],
+        ["--response", "cubic:1:5:10"],
+        ["--n", "0"],
+        ["--mode", "5", "--n", "4"],
+    ):
+        code, _, err = run_main(capsys, "modes", TAPERED, *args)
+        assert code == 2 and "jaxrod: error:" in err, (args, err)
+
+
+def test_modes_command_end_to_end(capsys, tmp_path):
+    png, gif = tmp_path / "modes.png", tmp_path / "mode2.gif"
+    code, out, err = run_main(
+        capsys,
+        "modes",
+        TAPERED,
+        "--n",
+        "3",
+        "--png",
+        png,
+        "--gif",
+        gif,
+        "--mode",
+        "2",
+        "--response",
+        "lin:2:160:80",
+    )
+    assert code == 0, err
+    # the frequencies printed are those of the library, for the scene's own (undriven) ends
+    spec = read_scene(TAPERED)
+    modes = jaxrod.natural_frequencies(spec.build().rod, n=3, boundary="clamped-free", shapes=False)
+    assert "natural frequencies, clamped-free" in out
+    for w in np.asarray(modes.omega):
+        assert f"{w:.8g}" in out
+    # the scene's drive (m P = 10) placed among them
+    assert "omega = m*P = 10; nearest natural mode 1" in out
+    assert "response: base heaved (amplitude 0.01), end free" in out
+    assert iio.imread(png).shape[2] in (3, 4)
+    frames = iio.imread(gif, index=None)
+    assert frames.ndim == 4 and frames.shape[0] > 10  # an animation
+
+
+def test_modes_command_shows_untrusted_resonance(capsys, tmp_path):
+    # a frequency grid that hits a natural frequency to 1e-13: the undamped response is singular
+    # there, and the command says so instead of drawing a spike
+    spec = read_scene(TAPERED)
+    w1 = float(jaxrod.natural_frequencies(spec.build().rod, n=3, shapes=False).omega[0])
+    code, out, _ = run_main(
+        capsys,
+        "modes",
+        TAPERED,
+        "--n",
+        "3",
+        "--response",
+        f"lin:{w1 * (1 - 1e-13)}:{w1 * (1 + 1e-13)}:3",
+    )
+    assert code == 0
+    assert "not trusted" in out
