@@ -132,6 +132,32 @@ def test_modes_command_shows_untrusted_resonance(capsys, tmp_path):
         "3",
         "--response",
         f"lin:{w1 * (1 - 1e-13)}:{w1 * (1 + 1e-13)}:3",
+        "--png",
+        tmp_path / "resonance.png",
     )
     assert code == 0
     assert "not trusted" in out
+    assert (tmp_path / "resonance.png").is_file()
+
+
+def test_render_marks_untrusted_points(tmp_path):
+    from jaxrod.render import ModeShapes, ResponseCurve, render_modes
+
+    s = np.linspace(0.0, 1.0, 50)
+    shapes = ModeShapes(
+        s=s, y=np.stack([s**2, np.sin(3 * s)]), omega=[1.0, 5.0], trusted=[True, False]
+    )
+    omega = np.linspace(0.5, 8.0, 40)
+    tip = 1 / np.abs(omega**2 - 4.0)
+    curve = ResponseCurve(
+        omega=omega,
+        tip=tip,
+        cond=1 / np.abs(omega - 2.0),
+        trusted=np.abs(omega - 2.0) > 0.1,
+        natural=[2.0, 7.0],
+    )
+    for args in ((shapes, None), (None, curve), (shapes, curve)):
+        path = render_modes(tmp_path / "x.png", *args)
+        assert iio.imread(path).ndim == 3
+    with pytest.raises(ValueError, match="one length"):
+        ResponseCurve(omega=omega, tip=tip[:-1], cond=tip, trusted=tip > 0)

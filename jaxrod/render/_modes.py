@@ -83,7 +83,7 @@ class ResponseCurve:
         self.omega = np.asarray(self.omega, dtype=float)
         self.tip = np.asarray(self.tip, dtype=float)
         self.cond = np.asarray(self.cond, dtype=float)
-        self.trusted = np.asarray(self.trusted, dtype=bool) & np.isfinite(self.tip)
+        self.trusted = np.asarray(self.trusted, dtype=bool)
         self.natural = np.atleast_1d(np.asarray(self.natural, dtype=float))
         shapes = {self.omega.shape, self.tip.shape, self.cond.shape, self.trusted.shape}
         if len(shapes) != 1 or self.omega.ndim != 1:
@@ -91,6 +91,7 @@ class ResponseCurve:
                 "`omega`, `tip`, `cond` and `trusted` must be 1-d of one length, got "
                 f"{self.omega.shape}, {self.tip.shape}, {self.cond.shape}, {self.trusted.shape}."
             )
+        self.trusted = self.trusted & np.isfinite(self.tip)
 
 
 def _axes(fig, position):
@@ -144,7 +145,7 @@ def _draw_response(ax, curve: ResponseCurve):
             color="#b2182b",
             ms=5,
             zorder=4,
-            label=f"cond > {curve.cond_limit:.1e}: not trusted",
+            label="not trusted (too close to a resonance)",
         )
     for k, w in enumerate(curve.natural):
         if curve.omega.min() <= w <= curve.omega.max():
