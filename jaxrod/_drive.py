@@ -88,11 +88,14 @@ def initial_states(drive, table: ModeTable, phi_end, lengths=None):
     for (orders, at_end), members in table.bvp_groups:
         j = np.asarray([m for m, _ in members])
         c = np.asarray([comp for _, comp in members])
-        values = jnp.stack(
-            [(drive.modes[m].bvp, drive.modes[m].bvp_sin)[comp].values for m, comp in members]
-        ).astype(dtype)  # (g, 4)
+        bvps = [(drive.modes[m].bvp, drive.modes[m].bvp_sin)[comp] for m, comp in members]
+        values = jnp.stack([b.values for b in bvps]).astype(dtype)  # (g, 4)
+        rows_ = jnp.stack([b.rows for b in bvps]).astype(dtype)  # (g, 4, 4)
         phi = phi_end[..., table.index[j], :, :]  # (..., g, 4, 4)
-        y, cond = _ode.bvp_solve(orders, at_end, values, phi)  # (..., g, 4), (..., g)
+        lead = (None,) * (phi.ndim - 3)
+        y, cond = _ode.bvp_solve(
+            orders, at_end, rows_[lead], values[lead], phi
+        )  # (..., g, 4), (..., g)
         if lengths is not None:
             empty = lengths <= 0
             first = jnp.argmax(~empty)

@@ -199,15 +199,18 @@ def prefix_fundamental_diffrax(
     return phi, jnp.all(ok), jnp.max(steps)
 
 
-def bvp_solve(orders, at_end, values, phi_end):
+def bvp_solve(orders, at_end, rows, values, phi_end):
     r"""The $y(0)$ that meets four two-point conditions, and the condition number of the system.
 
-    Row $j$ of the $4\times4$ system is $e_{k_j}^T$ (condition at 0) or $e_{k_j}^T\Phi(\text{end})$
+    Row $j$ of the $4\times4$ system is $c_j^T$ (condition at 0) or $c_j^T\Phi(\text{end})$
     (condition at the end), since $y(\text{end}) = \Phi(\text{end})\,y(0)$: the ODE is linear, so
-    this is exact (no Newton iteration).
+    this is exact (no Newton iteration). For a condition on one derivative, $c_j = e_{k_j}$ and the
+    row is taken by indexing (no arithmetic); a general row (`orders[j] is None`) is a product.
 
     Args:
-        orders, at_end: the four conditions' derivative orders and locations (static).
+        orders, at_end: the four conditions' derivative orders (None: a general row) and
+            locations (static).
+        rows: `(..., 4, 4)` the conditions' coefficient rows $c_j$ (used for general rows).
         values: `(..., 4)` right-hand sides, broadcastable against `phi_end`'s batch.
         phi_end: `(..., 4, 4)` fundamental matrix at the end.
 
@@ -215,12 +218,15 @@ def bvp_solve(orders, at_end, values, phi_end):
         `(y0 (..., 4), cond (...))`.
     """
     eye = jnp.eye(4, dtype=phi_end.dtype)
-    rows = []
-    for order, end in zip(orders, at_end, strict=True):
-        rows.append(
-            phi_end[..., order, :] if end else jnp.broadcast_to(eye[order], phi_end.shape[:-1])
-        )
-    mat = jnp.stack(rows, axis=-2)
+    out = []
+    for j, (order, end) in enumerate(zip(orders, at_end, strict=True)):
+        if order is None:
+            c = jnp.broadcast_to(rows[..., j, :].astype(phi_end.dtype), phi_end.shape[:-1])
+            row = jnp.einsum("...k,...kj->...j", c, phi_end) if end else c
+        else:
+            row = phi_end[..., order, :] if end else eye[order]
+        out.append(jnp.broadcast_to(row, phi_end.shape[:-1]))
+    mat = jnp.stack(out, axis=-2)
     values = jnp.broadcast_to(values.astype(phi_end.dtype), mat.shape[:-1])
     y0 = jnp.linalg.solve(mat, values[..., None])[..., 0]
     sv = jnp.linalg.svd(mat, compute_uv=False)
@@ -230,4 +236,4 @@ def bvp_solve(orders, at_end, values, phi_end):
 
 def bvp_initial_state(bvp, phi_end):
     """`bvp_solve` for one `jaxrod.BVP`."""
-    return bvp_solve(bvp.orders, bvp.at_end, bvp.values, phi_end)
+    return bvp_solve(bvp.orders, bvp.at_end, bvp.rows, bvp.values, phi_end)
