@@ -94,60 +94,105 @@ _TAYLOR_DEGREE = 12
 _MAX_SQUARINGS = 24
 
 
-def _expm(mat, max_squarings=_MAX_SQUARINGS):
-    r"""Batched $\exp(M)$ of small matrices by scaling and squaring a Taylor polynomial.
+def balanced_companion(c0, c2, c3, length):
+    r"""The balanced operator $\tilde A = D^{-1} A D$, $D = \mathrm{diag}(1, \mu, \mu^2, \mu^3)$.
 
-    Each matrix is scaled by $2^{-k}$ with its own $k$ so that $\|M 2^{-k}\|_1 \le 1/4$; the degree-12
-    Taylor polynomial is then accurate to $0.25^{13}/13! \approx 10^{-18}$, and $k$ squarings restore
-    it. Unlike a generic `expm`, this has no branches to evaluate under `vmap`, and it is plain
-    differentiable `jnp` (the integer $k$ carries no gradient). A norm beyond
-    $2^{24}/4$ (growth $\gg e^{700}$) gives NaN: the result would overflow anyway.
-    """
-    norm = jnp.max(jnp.sum(jnp.abs(mat), axis=-2), axis=-1)
-    k = jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 0.25))
-    k = jax.lax.stop_gradient(jnp.clip(k, 0, max_squarings))
-    scaled = mat * (2.0**-k)[..., None, None]
-    eye = jnp.broadcast_to(jnp.eye(mat.shape[-1], dtype=mat.dtype), mat.shape)
-    e = eye
-    for j in range(_TAYLOR_DEGREE, 0, -1):
-        e = eye + jnp.matmul(scaled, e) / j
-    for i in range(max_squarings):
-        e = jnp.where((i < k)[..., None, None], jnp.matmul(e, e), e)
-    too_big = norm > 0.25 * 2.0**max_squarings
-    return jnp.where(too_big[..., None, None], jnp.nan, e)
+    $\tilde A$ has $\mu$ on the superdiagonal and last row $(c_0/\mu^3, 0, -c_2/\mu, -c_3)$:
+    entries of size $\mu \approx c_0^{1/4}$ instead of $c_0$, so its norm measures the true growth
+    rate; $\exp(A\sigma) = D \exp(\tilde A \sigma) D^{-1}$.
 
-
-def _balanced_operator(c0, c2, c3, length):
-    r"""$\tilde A = D^{-1} A D$ with $D = \mathrm{diag}(1, \mu, \mu^2, \mu^3)$, and $\mu$.
-
-    $\tilde A$ has entries of size $\mu \approx c_0^{1/4}$ instead of $c_0$, so its norm measures the
-    true growth rate; $\exp(A\sigma) = D \exp(\tilde A \sigma) D^{-1}$.
+    Returns:
+        `(mu, a30, a32, a33)`, each of the shape of `c0`.
     """
     mu = jnp.maximum(
         jnp.maximum(jnp.abs(c0) ** 0.25, jnp.sqrt(jnp.abs(c2))),
         jnp.maximum(jnp.abs(c3), 1.0 / length),
     )
-    zero = jnp.zeros_like(mu)
-    rows = [
-        [zero, mu, zero, zero],
-        [zero, zero, mu, zero],
-        [zero, zero, zero, mu],
-        [c0 / mu**3, zero, -c2 / mu, -c3],
-    ]
-    a_tilde = jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
-    return a_tilde, mu
+    return mu, c0 / mu**3, -c2 / mu, -c3
+
+
+def _companion_norm(mu, a30, a32, a33):
+    """The 1-norm (largest column sum) of the balanced companion matrix."""
+    return jnp.maximum(
+        jnp.maximum(jnp.abs(a30), mu), jnp.maximum(mu + jnp.abs(a32), mu + jnp.abs(a33))
+    )
+
+
+def _mm(a, b):
+    """Product of 4x4 matrices stored as nested lists of arrays (structure of arrays).
+
+    Batched tiny matmuls run an order of magnitude faster unrolled into elementwise arithmetic
+    (which XLA fuses) than as batched dots.
+    """
+    return [[sum(a[i][j] * b[j][k] for j in range(4)) for k in range(4)] for i in range(4)]
+
+
+def companion_expm(mu, a30, a32, a33, sigma, squarings=_MAX_SQUARINGS):
+    r"""$\exp(\tilde A\sigma)$ of balanced companion matrices, batched, as a 4x4 nested list.
+
+    Each matrix is scaled by $2^{-k}$ with its own $k$ so that $\|\tilde A\sigma 2^{-k}\|_1
+    \le 1/4$; the degree-12 Taylor polynomial is then accurate to $0.25^{13}/13! \approx
+    10^{-18}$, and $k$ squarings restore it. The Taylor steps use the companion structure (one
+    dense row). There are no branches to evaluate under `vmap`, and it is plain differentiable
+    `jnp` (the integer $k$ carries no gradient). A norm beyond $2^{\text{squarings}}/4$ (growth
+    $\gg e^{700}$ at the default) gives NaN: the result would overflow anyway.
+
+    Args:
+        mu, a30, a32, a33: the balanced operator (`balanced_companion`), broadcastable.
+        sigma: the positions, broadcastable with them.
+        squarings: the static number of (masked) squarings: at least the largest $k$.
+
+    Returns:
+        `e[i][j]`, arrays of the broadcast shape.
+    """
+    shape = jnp.broadcast_shapes(*(jnp.shape(x) for x in (mu, a30, a32, a33, sigma)))
+    x01, x30, x32, x33 = (jnp.broadcast_to(v * sigma, shape) for v in (mu, a30, a32, a33))
+    norm = _companion_norm(x01, x30, x32, x33)
+    k = jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 0.25))
+    k = jax.lax.stop_gradient(jnp.clip(k, 0, squarings))
+    scale = 2.0**-k
+    x01, x30, x32, x33 = (v * scale for v in (x01, x30, x32, x33))
+    one, zero = jnp.ones(shape, x01.dtype), jnp.zeros(shape, x01.dtype)
+    eye = [[one if i == j else zero for j in range(4)] for i in range(4)]
+    e = eye
+    for j in range(_TAYLOR_DEGREE, 0, -1):
+        xe = [
+            [x01 * e[1][c] for c in range(4)],
+            [x01 * e[2][c] for c in range(4)],
+            [x01 * e[3][c] for c in range(4)],
+            [x30 * e[0][c] + x32 * e[2][c] + x33 * e[3][c] for c in range(4)],
+        ]
+        e = [[eye[r][c] + xe[r][c] / j for c in range(4)] for r in range(4)]
+
+    # the masked squarings as a loop (compiled once, not unrolled: an unrolled 4x4 product per
+    # squaring makes a program XLA takes minutes to compile)
+    def square(i, flat):
+        m = [[flat[4 * r + c] for c in range(4)] for r in range(4)]
+        sq = _mm(m, m)
+        return jnp.stack([jnp.where(i < k, sq[r][c], m[r][c]) for r in range(4) for c in range(4)])
+
+    flat = jnp.stack([e[r][c] for r in range(4) for c in range(4)])
+    if squarings:
+        flat = jax.lax.fori_loop(0, squarings, square, flat)
+    too_big = norm > 0.25 * 2.0**squarings
+    return [[jnp.where(too_big, jnp.nan, flat[4 * r + c]) for c in range(4)] for r in range(4)]
+
+
+def unbalance(e, mu):
+    r"""$D E D^{-1}$: entry $(i, j)$ times $\mu^{i-j}$ (nested lists, `mu` broadcastable)."""
+    powers = {d: mu**d for d in range(-3, 4)}
+    return [[e[i][j] * powers[i - j] if i != j else e[i][j] for j in range(4)] for i in range(4)]
 
 
 def squarings_needed(c0, c2, c3, sigma_max, length):
-    """The number of squarings `_expm` needs for the largest prefix (an int, for a static loop)."""
-    a_tilde, _ = _balanced_operator(c0, c2, c3, length)
-    norm = jnp.max(jnp.sum(jnp.abs(a_tilde), axis=-2), axis=-1) * sigma_max[:, None]
+    """The number of squarings `companion_expm` needs for the largest prefix (for a static loop)."""
+    norm = _companion_norm(*balanced_companion(c0, c2, c3, length)) * sigma_max[:, None]
     k = jnp.ceil(jnp.log2(jnp.maximum(jnp.max(norm), 1e-300) / 0.25))
     return jnp.clip(k, 0, _MAX_SQUARINGS)
 
 
 def prefix_fundamental_expm(c0, c2, c3, sigma, length, max_squarings=_MAX_SQUARINGS):
-    r"""Exact $\Phi_i(\sigma) = \exp(A_i\sigma)$ for frozen coefficients.
+    r"""Exact $\Phi_i(\sigma) = \exp(A_i\sigma)$ for frozen coefficients, as dense matrices.
 
     Args:
         c0, c2, c3: `(N, n)` frozen coefficients (prefix, mode).
@@ -156,10 +201,10 @@ def prefix_fundamental_expm(c0, c2, c3, sigma, length, max_squarings=_MAX_SQUARI
     Returns:
         `(N, Q, n, 4, 4)`.
     """
-    a_tilde, mu = _balanced_operator(c0, c2, c3, length)  # (N, n, 4, 4), (N, n)
-    e = _expm(a_tilde[:, None] * sigma[:, :, None, None, None], max_squarings)
-    d = mu[:, None, :, None] ** jnp.arange(4, dtype=mu.dtype)[None, None, None, :]  # (N, 1, n, 4)
-    return d[..., :, None] * e / d[..., None, :]
+    mu, a30, a32, a33 = (x[:, None, :] for x in balanced_companion(c0, c2, c3, length))
+    e = companion_expm(mu, a30, a32, a33, sigma[:, :, None], max_squarings)
+    e = unbalance(e, mu)
+    return jnp.stack([jnp.stack(row, axis=-1) for row in e], axis=-2)
 
 
 def prefix_fundamental_diffrax(

@@ -108,49 +108,78 @@ class Prefix(AbstractScheme):
         L = rod.length.astype(prefixes.dtype)
         return _ode.prefix_fundamental_expm(c0, c2, c3, jnp.asarray(sigma), L, squarings)
 
-    def fundamental(self, rod, omega, pts, unit, offsets, panels):
-        r"""$\Phi_i$ at `pts[i] * unit` for each prefix: `(Np, Q, n, 4, 4)`, ok, steps."""
+    def fundamental(self, rod, omega, pts, unit):
+        r"""$\Phi_i$ at `pts[i] * unit` for each prefix by the diffrax `solver`:
+        `(Np, Q, n, 4, 4)`, ok, steps."""
         dtype = pts.dtype
         c0, c2, c3 = _ode.frozen_operator(rod, omega, pts)  # (Np, n)
-        if self.solver is not None:
-            rtol, atol = default_tolerances(dtype)
-            controller = self.stepsize_controller or diffrax.PIDController(rtol=rtol, atol=atol)
-            return _ode.prefix_fundamental_diffrax(
-                c0,
-                c2,
-                c3,
-                pts,
-                unit,
-                solver=self.solver,
-                stepsize_controller=controller,
-                max_steps=self.max_steps,
-                adjoint=self.adjoint or diffrax.RecursiveCheckpointAdjoint(),
-            )
-        # Φ(s_i (q + x)/p) = Φ(s_i/p)^q Φ(s_i x/p): exponentials for the offsets within one panel
-        # and for the panel shift only, then matrix products (2k + 2 exponentials per prefix
-        # instead of p (2k + 1) + 1).
+        rtol, atol = default_tolerances(dtype)
+        controller = self.stepsize_controller or diffrax.PIDController(rtol=rtol, atol=atol)
+        return _ode.prefix_fundamental_diffrax(
+            c0,
+            c2,
+            c3,
+            pts,
+            unit,
+            solver=self.solver or diffrax.Dopri8(),
+            stepsize_controller=controller,
+            max_steps=self.max_steps,
+            adjoint=self.adjoint or diffrax.RecursiveCheckpointAdjoint(),
+        )
+
+    def _exact(self, rod, drive, table, omega, pts, nodes, panels):
+        r"""$b''$ at the quadrature nodes of each prefix and $b'''$ at its end, exactly.
+
+        The frozen ODE has constant coefficients, so on panels of width $h = s_i/p$
+        $y(qh + x h) = \Phi(xh)\,\Phi(h)^q\,y_0$: one exponential per offset $x$ within a panel
+        (Gauss and Kronrod nodes) and one for the panel shift, in structure-of-arrays form; the
+        state vectors are carried across the panels (a scan of $4\times4$ products), and only the
+        row of $\Phi(xh)$ that gives $b''$ is formed at the nodes.
+
+        Returns:
+            `(b2 (Np, Q, n_modes, 2), b3_end (Np, n_modes, 2), bvp_cond)`, with the `Q` nodes
+            ordered as Gauss (panel-major), Kronrod, then the end; `Q = 1` when `panels = 0`.
+        """
+        dtype = pts.dtype
         L = rod.length.astype(dtype)
         squarings = _ode._MAX_SQUARINGS if self.squarings is None else self.squarings
-        e = _ode.prefix_fundamental_expm(
-            c0, c2, c3, pts[:, None] * offsets[None, :], L, squarings
-        )  # (Np, 2k+2, n, 4, 4)
-        e_off, shift = e[:, :-1], e[:, -1]
-        powers = [jnp.broadcast_to(jnp.eye(4, dtype=dtype), shift.shape)]
-        for _ in range(panels):
-            powers.append(jnp.matmul(powers[-1], shift))
-        starts = jnp.stack(powers[:-1], axis=1)  # (Np, p, n, 4, 4)
-        nodes = jnp.matmul(starts[:, :, None], e_off[:, None])  # (Np, p, 2k+1, n, 4, 4)
-        k = (offsets.shape[0] - 2) // 2
-        tail = nodes.shape[3:]
-        phi = jnp.concatenate(
-            [
-                nodes[:, :, :k].reshape((nodes.shape[0], panels * k) + tail),
-                nodes[:, :, k:].reshape((nodes.shape[0], panels * (k + 1)) + tail),
-                powers[-1][:, None],
-            ],
-            axis=1,
+        c0, c2, c3 = _ode.frozen_operator(rod, omega, pts)  # (Np, n)
+        mu, a30, a32, a33 = _ode.balanced_companion(c0, c2, c3, L)
+        width = pts / max(panels, 1)
+        shift = _ode.unbalance(
+            _ode.companion_expm(mu, a30, a32, a33, width[:, None], squarings), mu
+        )  # Φ(h): 4x4 of (Np, n)
+        if table.has_bvp:
+            end = _power(shift, max(panels, 1))
+            phi_end = jnp.stack([jnp.stack(row, axis=-1) for row in end], axis=-2)
+        else:  # y0 = gamma/delta: no end matrix is needed
+            phi_end = jnp.zeros(pts.shape + (len(table.distinct), 4, 4), dtype)
+        y0, cond = _drive.initial_states(drive, table, phi_end, pts)  # (Np, n_modes, 2, 4)
+        idx = table.index
+        step = jnp.stack([jnp.stack([x[:, idx] for x in row]) for row in shift])  # (4,4,Np,nm)
+        v0 = jnp.moveaxis(y0, -1, 0)  # (4, Np, nm, 2)
+
+        def advance(v, _):
+            return jnp.einsum("ijpm,jpmc->ipmc", step, v), v
+
+        v_end, vs = jax.lax.scan(advance, v0, None, length=max(panels, 1))  # vs: (p, 4, ...)
+        b3_end = v_end[3]
+        if panels == 0:
+            return v_end[2][:, None], b3_end, cond
+        ux = _quadrature.gauss_legendre_unit(nodes)[0]
+        kx = _quadrature.kronrod_unit(nodes)[0]
+        offsets = jnp.asarray(np.concatenate([ux, kx]), dtype)  # (J,)
+        sigma = width[:, None, None] * offsets[None, :, None]  # (Np, J, 1)
+        e = _ode.companion_expm(
+            mu[:, None, :], a30[:, None, :], a32[:, None, :], a33[:, None, :], sigma, squarings
         )
-        return phi, jnp.array(True), jnp.array(0)
+        # the b'' row of Φ(x h), per mode: (4, Np, J, nm)
+        row2 = jnp.stack([e[2][j] * mu[:, None, :] ** (2 - j) for j in range(4)])[..., idx]
+        b2 = jnp.einsum("jpxm,qjpmc->pqxmc", row2, vs)  # (Np, p, J, nm, 2)
+        n_p = pts.shape[0]
+        gauss = b2[:, :, :nodes].reshape((n_p, panels * nodes) + b2.shape[3:])
+        kron = b2[:, :, nodes:].reshape((n_p, panels * (nodes + 1)) + b2.shape[3:])
+        return jnp.concatenate([gauss, kron, v_end[2][:, None]], axis=1), b3_end, cond
 
     def spatial(self, scene, s, *, outputs, amplitude) -> Spatial:
         rod, drive = scene.rod, scene.drive
@@ -166,29 +195,28 @@ class Prefix(AbstractScheme):
         # Unit positions on [0, 1]: Gauss nodes of p panels, their Kronrod nodes, then the end (1).
         ux, uw = _quadrature.gauss_legendre_unit(k)
         kx = _quadrature.kronrod_unit(k)[0]
-        if need_r:
-            lefts = np.arange(p)[:, None] / p
-            unit = np.concatenate([(lefts + ux / p).ravel(), (lefts + kx / p).ravel(), [1.0]])
-            offsets = np.concatenate([ux, kx, [1.0]]) / p
-            phi, ode_ok, steps = self.fundamental(
-                rod, omega, pts, unit, jnp.asarray(offsets, dtype), p
-            )
-        elif self.solver is None:  # θ, κ only: each prefix's end, no quadrature
-            phi = self.propagator(rod, omega, pts, pts[:, None])
-            ode_ok, steps = jnp.array(True), jnp.array(0)
-        else:
-            phi, ode_ok, steps = self.fundamental(
-                rod, omega, pts, np.ones(1), jnp.ones((1,), dtype), 1
-            )
-        phi_end = phi[:, -1]
-        y0, cond = _drive.initial_states(drive, table, phi_end, pts)  # (Np, n_modes, 2, 4)
         rho = jax.vmap(rod.density)(pts)  # frozen per prefix
         f = amplitude_factor(
             amplitude, omega_modes[None, :], m_modes[None, :], drive.P, rho[:, None]
         )
-        coef = f[:, None, :, None] * _drive.rows(phi, table, y0[:, None], 2)  # (Np, Q, k, 2)
+        panels = p if need_r else 0
+        if self.solver is None:
+            b2, b3_end, cond = self._exact(rod, drive, table, omega, pts, k, panels)
+            ode_ok, steps = jnp.array(True), jnp.array(0)
+        else:
+            if need_r:
+                lefts = np.arange(p)[:, None] / p
+                unit = np.concatenate([(lefts + ux / p).ravel(), (lefts + kx / p).ravel(), [1.0]])
+            else:
+                unit = np.ones(1)
+            phi, ode_ok, steps = self.fundamental(rod, omega, pts, unit)
+            phi_end = phi[:, -1]
+            y0, cond = _drive.initial_states(drive, table, phi_end, pts)  # (Np, n_modes, 2, 4)
+            b2 = _drive.rows(phi, table, y0[:, None], 2)  # (Np, Q, n_modes, 2)
+            b3_end = _drive.rows(phi_end, table, y0, 3)
+        coef = f[:, None, :, None] * b2  # (Np, Q, n_modes, 2)
         theta_end = coef[:, -1]
-        kappa_end = f[:, :, None] * _drive.rows(phi_end, table, y0, 3)
+        kappa_end = f[:, :, None] * b3_end
         n_out = s.shape[0] if need_points else 0
         nodes = check = layout = None
         if need_r:
@@ -227,3 +255,16 @@ def _squarings_jit(scene, s):
     pts = jnp.concatenate([s, scene.rod.length.astype(s.dtype)[None]])
     c0, c2, c3 = _ode.frozen_operator(scene.rod, omega, pts)
     return _ode.squarings_needed(c0, c2, c3, pts, scene.rod.length.astype(s.dtype))
+
+
+def _power(m, n: int):
+    """`m ** n` for a 4x4 nested-list matrix (binary exponentiation, static `n >= 1`)."""
+    result = None
+    base = m
+    while n:
+        if n & 1:
+            result = base if result is None else _ode._mm(result, base)
+        n >>= 1
+        if n:
+            base = _ode._mm(base, base)
+    return result
