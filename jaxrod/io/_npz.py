@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._files import atomic_output
+
 FORMAT = "jaxrod-run/1"
 
 __all__ = ["write_npz", "read_npz", "FORMAT"]
@@ -36,7 +38,8 @@ def write_npz(
     """Write a `jaxrod.Result` (and optionally a comparison result) to `path` (`.npz`).
 
     Args:
-        path: the file to write (parent directories are created).
+        path: the file to write, atomically (parent directories are created; the name is used as
+            given: no `.npz` is appended).
         result: a `jaxrod.Result` with at least `r`, `theta` and `tip` computed.
         scene_toml: the resolved scene as TOML text (`SceneSpec.to_toml()`).
         metrics: JSON-serialisable metrics to store as `metrics_json`.
@@ -47,8 +50,7 @@ def write_npz(
         The path written.
     """
     path = Path(path)
-    if path.parent and not path.parent.exists():
-        os.makedirs(path.parent, exist_ok=True)
+    os.makedirs(path.parent, exist_ok=True)
     validity = result.validity.as_dict()
     arrays = {
         "format": _text(FORMAT),
@@ -71,7 +73,7 @@ def write_npz(
         arrays["compare_valid"] = np.array(bool(compare.validity.ok))
         if compare_toml is not None:
             arrays["compare_toml"] = _text(compare_toml)
-    with open(path, "wb") as f:
+    with atomic_output(path) as tmp, open(tmp, "wb") as f:
         np.savez_compressed(f, **arrays)
     return path
 

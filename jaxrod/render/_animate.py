@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io._files import atomic_output
 from ..metrics import cumulative_path_length
 from ._draw import (
     GHOST_COLOUR,
@@ -228,7 +229,7 @@ def render_animation(
         fmt: `"gif"` or `"mp4"` (default: from the suffix).
 
     Returns:
-        The path written.
+        The path written (atomically: a temporary file in the same folder, renamed when complete).
     """
     path = Path(path)
     fmt = (fmt or path.suffix.lstrip(".")).lower()
@@ -246,10 +247,12 @@ def render_animation(
         # imageio-ffmpeg starts ffmpeg with subprocess (fork + exec); JAX's warning about os.fork
         # in a multithreaded process concerns children that keep running Python, not this one
         warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
-        return _write(path, fmt, painter, indices, fps, progress)
+        with atomic_output(path) as tmp:  # a half-rendered movie never replaces `path`
+            _write(tmp, fmt, painter, indices, fps, progress, path.name)
+    return path
 
 
-def _write(path, fmt, painter, indices, fps, progress):
+def _write(path, fmt, painter, indices, fps, progress, name):
     import imageio.v2 as imageio
     from tqdm.auto import tqdm
 
@@ -266,7 +269,7 @@ def _write(path, fmt, painter, indices, fps, progress):
         )
     try:
         for k in tqdm(
-            indices, desc=f"rendering {path.name}", unit="frame", disable=not progress, leave=False
+            indices, desc=f"rendering {name}", unit="frame", disable=not progress, leave=False
         ):
             image = painter.draw(k)
             if fmt == "mp4":  # yuv420p needs even sizes
@@ -357,5 +360,6 @@ def render_snapshots(
     if f.title:
         ax.set_title(f.title, fontsize=9, color="#606060")
     path = Path(path)
-    fig.savefig(path, facecolor="white")
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, facecolor="white")
     return path
