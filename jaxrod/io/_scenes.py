@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from ._expr import ExpressionError, parse_expression
+from ._interval import prove_positive, stiffness_enclosure
 
 __all__ = [
     "SceneError",
@@ -40,8 +41,10 @@ __all__ = [
     "load_scene",
     "list_presets",
     "preset_path",
+    "scene_file",
     "PRESET_DIR",
     "FAMILIES",
+    "MAX_SIZE",
 ]
 
 PRESET_DIR = Path(__file__).parent / "presets"
@@ -59,6 +62,8 @@ _SECTIONS = {
     "compare": ("rod", "value", "notes"),
     "metrics": ("distance_until", "notes"),
 }
+# the largest `points` / `frames`: an array dimension the array libraries index with int32
+MAX_SIZE = 2**31 - 1
 _MODE_KEYS = ("m", "gamma", "delta", "bvp", "bvp_sin")
 _SOLVE_DEFAULTS = {
     "scheme": "continuous",
@@ -130,7 +135,10 @@ class _Ctx:
     def number(self, value, key, *, positive=False, nonneg=False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.fail(key, f"must be a number, got {_show(value)}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond the float range (TOML integers are unbounded)
+            self.fail(key, f"must be a finite number, got an integer of {len(str(value))} digits")
         if not math.isfinite(value):
             self.fail(key, f"must be finite, got {value!r}")
         if positive and not value > 0:
@@ -139,11 +147,13 @@ class _Ctx:
             self.fail(key, f"must be >= 0, got {value!r}")
         return value
 
-    def integer(self, value, key, *, minimum=1) -> int:
+    def integer(self, value, key, *, minimum=1, maximum=MAX_SIZE) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             self.fail(key, f"must be an integer, got {_show(value)}")
         if value < minimum:
-            self.fail(key, f"must be >= {minimum}, got {value!r}")
+            self.fail(key, f"must be >= {minimum}, got {_show(value)}")
+        if value > maximum:
+            self.fail(key, f"must be at most {maximum}, got {_show(value)}")
         return int(value)
 
     def string(self, value, key) -> str:
@@ -236,27 +246,46 @@ def _build_profile(spec):
     return _build_family(spec)
 
 
-def _check_positive_profile(ctx: _Ctx, spec, key: str, length: float):
-    """A radius, density or stiffness must be finite and positive on [0, L] (checked on a grid)."""
-    import jax.numpy as jnp
-
+def _check_positive_profile(ctx: _Ctx, spec, key: str, length: float, youngs=None):
+    r"""A radius, density or stiffness must be finite and positive on the whole of [0, L]: proved
+    by interval arithmetic with bisection (`jaxrod.io._interval`), not sampled. With `youngs`,
+    the profile is R and the check is of $B = E\pi R^4/4$."""
     prof = _build_profile(spec)
-    s = np.linspace(0.0, length, 257)
-    if isinstance(prof, float):
-        values = np.full_like(s, prof)
-    else:
-        try:
-            values = np.asarray(jnp.broadcast_to(prof(jnp.asarray(s)), s.shape), dtype=float)
-        except Exception as err:  # noqa: BLE001 - any evaluation failure is a bad profile
-            ctx.fail(key, f"cannot be evaluated on [0, L]: {err}")
-    bad = ~np.isfinite(values) | (values <= 0)
-    if bad.any():
-        i = int(np.argmax(bad))
+    what = f"must be finite and positive on [0, L={length:g}]"
+    enclose = None
+    if youngs is not None:
+        what = f"gives B = E*pi*R^4/4 (E = `rod.youngs_modulus` = {youngs:g}), which {what}"
+        enclose = stiffness_enclosure(youngs, prof)
+    outcome = prove_positive(prof, length, enclose=enclose)
+    if outcome.proved:
+        return
+    if outcome.kind == "unsupported":  # not reachable from a file: every profile there encloses
+        ctx.fail(key, f"{what}, which cannot be proved for {type(prof).__name__} profiles")
+    s = outcome.s
+    value = _value_at(prof, s, youngs)
+    if not (math.isfinite(value) and value > 0):
+        ctx.fail(key, f"{what}, but is {value:.6g} at s = {s:.6g}")
+    if outcome.lower is not None and outcome.lower > 0:  # bounded below: it is the top that fails
         ctx.fail(
             key,
-            f"must be finite and positive on [0, L={length:g}], but is {values[i]:.6g} "
-            f"at s = {s[i]:.6g}",
+            f"{what}, but reaches the largest float near s = {s:.6g} (it is {value:.6g} there): "
+            "it may overflow to infinity",
         )
+    ctx.fail(
+        key,
+        f"{what}, which cannot be proved: near s = {s:.6g} it is {value:.6g}, within rounding "
+        f"of zero (a lower bound there: {outcome.lower:.3g})",
+    )
+
+
+def _value_at(prof, s: float, youngs=None) -> float:
+    """The profile (or E*pi*R^4/4) at `s` as the simulator evaluates it, as a Python float."""
+    import jax.numpy as jnp
+
+    value = prof if isinstance(prof, float) else prof(jnp.asarray(s, dtype=float))
+    if youngs is not None:
+        value = youngs * (jnp.pi * jnp.asarray(value) ** 4 / 4)
+    return float(np.asarray(value).reshape(-1)[0])
 
 
 def _mode(ctx: _Ctx, value, key: str) -> dict:
@@ -473,7 +502,15 @@ class SceneSpec:
         scene["name"] = f"{self.name or 'scene'} ({kind}, {label} = {constant:.6g})"
         scene["description"] = f"comparison rod for {self.name or self.source}: {kind}"
         data["scene"] = scene
-        return scene_from_dict(data, f"{self.source} [{kind}]")
+        try:
+            return scene_from_dict(data, f"{self.source} [{kind}]")
+        except SceneError as err:  # the constant made an unusable rod (e.g. B overflows)
+            raise SceneError(
+                self.source,
+                f"compare.value ({key})",
+                f"the {kind} comparison rod with {label} = {constant:.6g} is unusable: "
+                f"`{err.key}`: {err.problem}",
+            ) from err
 
     def to_toml(self) -> str:
         """The resolved scene as TOML text (`tomllib.loads` of it validates to the same spec)."""
@@ -490,17 +527,18 @@ class SceneSpec:
         R = np.asarray(jnp.broadcast_to(rod.radius(s), s.shape))
         rho = np.asarray(jnp.broadcast_to(rod.density(s), s.shape))
         B = np.asarray(jnp.broadcast_to(rod.bending_stiffness(s), s.shape))
-        P = float(self.data["drive"]["P"])
+        P = np.float64(self.data["drive"]["P"])
         lines = [
             f"R(s) in [{R.min():.4g}, {R.max():.4g}], "
             f"rho(s) in [{rho.min():.4g}, {rho.max():.4g}], "
             f"B(s) in [{B.min():.4g}, {B.max():.4g}]",
         ]
         for i, mode in enumerate(self.data["drive"]["modes"]):
-            w2 = (mode["m"] * P) ** 2
-            coeff = B / (w2 * rho)
-            # "sperm number" L (w^2 rho / B)^(1/4): of order 1-10 when R(s) matters beyond B'
-            sp = L * (w2 * rho / B) ** 0.25
+            with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+                w2 = (mode["m"] * P) ** 2  # float64: an extreme P shows as inf, not a crash
+                coeff = B / (w2 * rho)
+                # "sperm number" L (w^2 rho / B)^(1/4): of order 1-10 when R(s) matters beyond B'
+                sp = L * (w2 * rho / B) ** 0.25
             lines.append(
                 f"mode {i}: m = {mode['m']:g}, b'''' coefficient B/(m^2 P^2 rho) in "
                 f"[{coeff.min():.3g}, {coeff.max():.3g}], L*(m^2 P^2 rho/B)^(1/4) in "
@@ -585,6 +623,8 @@ def scene_from_dict(data: dict, source: str = "<dict>") -> SceneSpec:
     _check_positive_profile(ctx, r["density"], "rod.density", length)
     if r["bending_stiffness"] is not None:
         _check_positive_profile(ctx, r["bending_stiffness"], "rod.bending_stiffness", length)
+    else:  # B = E*pi*R^4/4 can still underflow to 0 or overflow where R > 0
+        _check_positive_profile(ctx, r["radius"], "rod.radius", length, r["youngs_modulus"])
     out["rod"] = r
 
     drive = ctx.table(data["drive"], "drive")
@@ -688,11 +728,31 @@ def preset_path(name: str) -> Path:
     return path
 
 
+def _is_path(text_name: str, path: Path) -> bool:
+    # what `read_scene` takes as a file name rather than a preset name
+    return path.suffix.lower() == ".toml" or path.exists() or "/" in text_name
+
+
+def scene_file(name_or_path: str | Path | None) -> Path | None:
+    """The file `read_scene(name_or_path)` would read (a TOML path or a preset's file), or None if
+    there is none (a missing file, an unknown preset, a keyword such as `constant-radius`).
+
+    The command lines use it to list their inputs, which no output may overwrite.
+    """
+    if name_or_path is None:
+        return None
+    text_name = str(name_or_path)
+    path = Path(name_or_path)
+    if not _is_path(text_name, path):
+        path = PRESET_DIR / f"{text_name}.toml"
+    return path if path.is_file() else None
+
+
 def read_scene(name_or_path: str | Path) -> SceneSpec:
     """A preset name (`jaxrod scenes`) or a path to a TOML file, validated into a `SceneSpec`."""
     text_name = str(name_or_path)
     path = Path(name_or_path)
-    if path.suffix.lower() == ".toml" or path.exists() or "/" in text_name:
+    if _is_path(text_name, path):
         if not path.is_file():
             raise SceneError(text_name, "", "no such file")
         source = str(path)
