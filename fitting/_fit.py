@@ -106,6 +106,40 @@ def _fingerprint(target: Target, config: FitConfig, base_scene, optimizers) -> s
     return h.hexdigest()
 
 
+def fingerprint(
+    target: Target,
+    config: FitConfig | None = None,
+    *,
+    base_scene: jaxrod.Scene | None = None,
+    optimizers: tuple[optax.GradientTransformation, ...] | None = None,
+) -> str:
+    """What a checkpoint of `fit(target, config, base_scene=..., optimizers=...)` belongs to: the
+    target file's bytes, every option, the base scene and the optimisers' kinds (SHA-256, hex).
+
+    `fit` resumes only from a checkpoint with the same fingerprint; `jaxrod fit` uses it to tell
+    an earlier run of the same fit (resumed) from a different one (refused unless `--force`).
+    """
+    config = FitConfig() if config is None else config
+    if optimizers is None:
+        optimizers = (default_adam(config.adam_lr), default_lbfgs())
+    return _fingerprint(target, config, base_scene, tuple(optimizers))
+
+
+def read_checkpoint(path: str | os.PathLike) -> dict:
+    """A checkpoint's metadata: `fingerprint`, `state` (`start`, `phase`, `phase_step`, ...) and
+    `steps` (how many optimisation steps it holds). Raises `FitError` if it cannot be read."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+        state = meta["state"]
+        meta["steps"] = sum(len(s["history"]) for s in state["starts"]) + state.get(
+            "current_steps", 0
+        )
+    except Exception as err:  # noqa: BLE001 - any failure to read means: not a usable checkpoint
+        raise FitError(f"checkpoint {os.fspath(path)!r} cannot be read ({err}).") from err
+    return meta
+
+
 def _perturbed_start(problem: Problem, params0: dict, target: Target, k: int, seed: int) -> dict:
     rng = np.random.default_rng([seed, k])
     p = {key: np.array(v, dtype=float) for key, v in params0.items()}
@@ -187,7 +221,7 @@ def fit(
         raise ValueError(
             f"`phase_steps` has {len(steps_per_phase)} entries for {len(optimizers)} optimizers."
         )
-    fingerprint = _fingerprint(target, config, base_scene, optimizers)
+    fp = _fingerprint(target, config, base_scene, optimizers)
     # what the compiled functions depend on (not the step counts, starts or seed)
     build_keys = (
         "fit",
@@ -238,7 +272,7 @@ def fit(
         with np.load(checkpoint, allow_pickle=False) as z:
             saved = {k: z[k] for k in z.files}
         meta = json.loads(str(saved["meta"]))
-        if meta["fingerprint"] != fingerprint:
+        if meta["fingerprint"] != fp:
             raise FitError(
                 f"checkpoint {os.fspath(checkpoint)!r} belongs to another problem (target, options "
                 "or base scene differ); delete it or pass resume=False / --restart."
@@ -260,23 +294,36 @@ def fit(
     done_steps = sum(len(s["history"]) for s in state["starts"])
     bar.update(min(done_steps + state.get("current_steps", 0), total))
     steps_this_call = 0
-    history_current = list(state.get("current_history", []))
+    history_current = [tuple(h) for h in state.get("current_history", [])]  # JSON gave lists
 
-    def save():
-        if checkpoint is None:
+    # A checkpoint must hold a state the loop can continue from exactly. The loop's variables are
+    # updated one after another (a step, then its history, then the early-stopping counters), so
+    # a Ctrl-C can land between two of them: what is saved is therefore never the live variables
+    # but `last`, a snapshot taken where they agree (before each step, after each phase and start).
+    def snapshot():
+        return {
+            "carry": carry,
+            "current": current,
+            "state": {**state, "starts": list(state["starts"])},
+            "history": list(history_current),
+        }
+
+    def save(snap):
+        if checkpoint is None or snap is None:
             return
         arrays = {}
-        if carry is not None:
-            arrays.update(_tree_to_arrays(carry, "carry_"))
-        if current is not None:
-            arrays.update(_tree_to_arrays(current, "cur_"))
-        for i, st in enumerate(state["starts"]):
+        if snap["carry"] is not None:
+            arrays.update(_tree_to_arrays(snap["carry"], "carry_"))
+        if snap["current"] is not None:
+            arrays.update(_tree_to_arrays(snap["current"], "cur_"))
+        starts = snap["state"]["starts"]
+        for i, st in enumerate(starts):
             arrays.update(_tree_to_arrays(st["params"], f"s{i}_"))
-        st_meta = dict(state)
-        st_meta["starts"] = [{"loss": s["loss"], "history": s["history"]} for s in state["starts"]]
-        st_meta["current_history"] = history_current
-        st_meta["current_steps"] = len(history_current)
-        meta = {"fingerprint": fingerprint, "state": st_meta, "keys": keys}
+        st_meta = dict(snap["state"])
+        st_meta["starts"] = [{"loss": s["loss"], "history": s["history"]} for s in starts]
+        st_meta["current_history"] = snap["history"]
+        st_meta["current_steps"] = len(snap["history"])
+        meta = {"fingerprint": fp, "state": st_meta, "keys": keys}
         import io
 
         buf = io.BytesIO()
@@ -297,6 +344,7 @@ def fit(
         state["starts"] = finished
 
     stopped = False
+    last = None  # the latest consistent snapshot (see `snapshot`)
     timings: dict = {"build": time.perf_counter() - t_start}
     try:
         while state["start"] < config.starts and not stopped:
@@ -323,6 +371,9 @@ def fit(
                 saved = None
                 n_max = steps_per_phase[ph]
                 while state["phase_step"] < n_max:
+                    last = snapshot()  # consistent here: before a step
+                    if steps_this_call and state["phase_step"] % checkpoint_every == 0:
+                        save(last)
                     if max_steps is not None and steps_this_call >= max_steps:
                         stopped = True
                         break
@@ -349,8 +400,6 @@ def fit(
                     ):
                         bar.update(n_max - state["phase_step"])
                         break
-                    if checkpoint is not None and state["phase_step"] % checkpoint_every == 0:
-                        save()
                 timings[names[ph]] = timings.get(names[ph], 0.0) + time.perf_counter() - t_phase
                 if stopped:
                     break
@@ -359,7 +408,8 @@ def fit(
                 state["phase_step"] = 0
                 state["best"], state["since"] = None, 0
                 carry = None
-                save()
+                last = snapshot()
+                save(last)
             if stopped:
                 break
             state["starts"].append(
@@ -373,13 +423,14 @@ def fit(
             state["start"] += 1
             state["phase"] = 0
             current = None
-            save()
+            last = snapshot()
+            save(last)
     except KeyboardInterrupt:
-        save()
+        save(last)
         bar.close()
         raise
     if stopped:
-        save()
+        save(last)
     bar.close()
 
     finished = state["starts"]
@@ -422,4 +473,4 @@ def _num_traces(fn) -> int | None:
         return None
 
 
-__all__ = ["FitError", "FitResult", "fit", "Carry", "_problem"]
+__all__ = ["FitError", "FitResult", "fit", "fingerprint", "read_checkpoint", "Carry", "_problem"]

@@ -5,18 +5,21 @@
                [--modes 1,2,3] [--scheme continuous|prefix] [--amplitude equation|appendix]
                [--on auto|centerline|tip] [--method varpro|joint] [--starts N]
                [--adam-steps N] [--lbfgs-steps N] [--polish-steps N] [--lr X]
-               [--max-points N] [--seed N] [--out DIR] [--restart] [--max-steps N]
+               [--max-points N] [--seed N] [--out DIR] [--restart] [--force] [--max-steps N]
                [--no-plots] [--no-progress]
 
 Writes into DIR (default `<target folder>/<target stem>_fit/`, never over the target): `fit.toml`
 (the fitted scene in the data's units; `jaxrod simulate DIR/fit.toml` runs it), `report.json` (loss,
 RMS error, fitted values with standard errors, singular values, what the data cannot determine),
 `loss.png`, `tip.png`, `centerlines.png`, `radius.png`, and `checkpoint.npz` (an interrupted fit
-resumes from it; `--restart` ignores it).
+resumes from it, and says so; `--restart` ignores it). Before any work, DIR is checked: a file,
+a folder that cannot be written, or one whose files would replace the target or the base scene is
+refused; a DIR that holds a different fit (another target, other options or base scene) is refused
+unless `--force` (which replaces it).
 
-Exit status: 0 success; 1 the fit failed; 2 bad input (a malformed target, a bad option, an
-unknown scene); 4 stopped early by `--max-steps` (resume by running again); 130 interrupted
-(progress saved).
+Exit status: 0 success; 1 the fit failed (or a bug: the message says so); 2 bad input (a malformed
+target, a bad option, an unknown scene, a bad DIR); 4 stopped early by `--max-steps` (resume by
+running again); 130 interrupted (progress saved).
 """
 
 from __future__ import annotations
@@ -28,6 +31,9 @@ import sys
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INCOMPLETE = 4
+EXIT_INTERRUPTED = 130
+MAX_INT = 2**31 - 1  # step counts and sizes reach JAX as int32
+MAX_KNOTS = 1000  # a K-knot spline solves a (K-2) x (K-2) system at every evaluation
 
 
 def _csv(text: str) -> list[str]:
@@ -35,6 +41,9 @@ def _csv(text: str) -> list[str]:
 
 
 def parser() -> argparse.ArgumentParser:
+    from jaxrod.io import integer, number
+
+    count = integer(minimum=0, maximum=MAX_INT)
     p = argparse.ArgumentParser(
         prog="jaxrod fit",
         description="Fit a rod's R(s), gamma/delta (and optionally P, base angle, base, E/rho "
@@ -51,7 +60,12 @@ def parser() -> argparse.ArgumentParser:
         help="what to fit, comma-separated from radius, gamma, delta, P, angle, base, "
         "stiffness (default radius,gamma,delta,angle)",
     )
-    p.add_argument("--knots", type=int, default=5, help="log-spline knots K for R(s) (default 5)")
+    p.add_argument(
+        "--knots",
+        type=integer(minimum=2, maximum=MAX_KNOTS),
+        default=5,
+        help="log-spline knots K for R(s) (default 5)",
+    )
     p.add_argument(
         "--radius-family",
         default="logspline",
@@ -74,57 +88,88 @@ def parser() -> argparse.ArgumentParser:
         default="varpro",
         help="gamma/delta by variable projection (default) or jointly",
     )
-    p.add_argument("--starts", type=int, default=2, help="number of starts (default 2)")
-    p.add_argument("--adam-steps", type=int, default=60)
-    p.add_argument("--lbfgs-steps", type=int, default=150)
+    p.add_argument(
+        "--starts",
+        type=integer(minimum=1, maximum=MAX_INT),
+        default=2,
+        help="number of starts (default 2)",
+    )
+    p.add_argument("--adam-steps", type=count, default=60)
+    p.add_argument("--lbfgs-steps", type=count, default=150)
     p.add_argument(
         "--polish-steps",
-        type=int,
+        type=count,
         default=30,
         help="final Levenberg-Marquardt steps on all parameters (default 30)",
     )
     p.add_argument(
         "--inner-steps",
-        type=int,
+        type=count,
         default=10,
         help="at most N Gauss-Newton steps of the variable projection per evaluation (default 10)",
     )
-    p.add_argument("--lr", type=float, default=0.03, help="Adam learning rate (default 0.03)")
+    p.add_argument(
+        "--lr", type=number(positive=True), default=0.03, help="Adam learning rate (default 0.03)"
+    )
     p.add_argument(
         "--max-points",
-        type=int,
+        type=integer(minimum=2, maximum=MAX_INT),
         default=41,
         help="centre-line points used in the loss, evenly spread (default 41)",
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=integer(minimum=0), default=0)
     p.add_argument("--out", metavar="DIR", help="output folder (default next to the target)")
     p.add_argument("--restart", action="store_true", help="ignore an existing checkpoint")
-    p.add_argument("--max-steps", type=int, help="stop after N steps (resume later)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the result of a different fit in DIR (otherwise refused)",
+    )
+    p.add_argument(
+        "--max-steps",
+        type=integer(minimum=1, maximum=MAX_INT),
+        help="stop after N steps (resume later)",
+    )
     p.add_argument("--no-plots", action="store_true", help="skip the PNGs")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
 
 def main(argv=None) -> int:
-    """Run `jaxrod fit` with `argv` (without the program name). Returns the exit status."""
+    """Run `jaxrod fit` with `argv` (without the program name). Returns the exit status (argparse's
+    `--help` and usage errors included); an exception no check caught is reported as a bug."""
+    from jaxrod.io import guarded
+
+    return guarded("jaxrod fit", _main, list(sys.argv[1:] if argv is None else argv))
+
+
+def _main(argv: list[str]) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)  # the application edge: float64 throughout
 
-    from jaxrod.io import SceneError, read_scene
+    from jaxrod.io import SceneError, argv_problem, read_scene, scene_file
 
     from . import _io, _report
-    from ._fit import FitError, fit
+    from ._fit import FitError, fingerprint, fit
     from ._problem import FitConfig, FitConfigError
     from ._target import TargetError, load_target
-
-    args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
 
     def fail(msg: str, code: int) -> int:
         print(f"jaxrod fit: error: {msg}", file=sys.stderr)
         return code
 
+    if argv_problem(argv):
+        return fail(argv_problem(argv), EXIT_BAD_INPUT)
+    args = parser().parse_args(argv)
+
     try:
+        # the paths first, before any work: DIR must be a writable folder whose files are no input
+        out_dir = _io.check_out_dir(
+            args.out or _io.default_out_dir(args.target),
+            args.target,
+            scene_file(args.scene) if args.scene else None,
+        )
         target = load_target(args.target)
         modes = None
         if args.modes:
@@ -152,19 +197,32 @@ def main(argv=None) -> int:
         )
         base_spec = read_scene(args.scene) if args.scene else None
         base_scene = base_spec.build() if base_spec is not None else None
-        out_dir = _io.check_out_dir(args.out or _io.default_out_dir(args.target), args.target)
+        # an earlier result in DIR: the same fit resumes; a different one is refused (--force)
+        earlier = _io.earlier_result(
+            out_dir, fingerprint(target, config, base_scene=base_scene), force=args.force
+        )
     except (TargetError, FitConfigError, SceneError, _io.OutputPathError, ValueError) as err:
         return fail(str(err), EXIT_BAD_INPUT)
 
-    os.makedirs(out_dir, exist_ok=True)
     checkpoint = os.path.join(out_dir, "checkpoint.npz")
+    if earlier.kind == "different":  # --force: the earlier, different result goes
+        print(f"replacing the earlier result in {out_dir} (--force): {earlier.why}")
+        _io.remove_outputs(out_dir)
+    resume = earlier.kind == "same" and not args.restart
+    if resume and earlier.checkpoint is not None:
+        st = earlier.checkpoint["state"]
+        print(
+            f"resuming from checkpoint: start {min(st['start'] + 1, config.starts)}, "
+            f"step {earlier.checkpoint['steps']} (of {config.starts} start(s); {checkpoint})"
+        )
+    os.makedirs(out_dir, exist_ok=True)
     try:
         res = fit(
             target,
             config,
             base_scene=base_scene,
             checkpoint=checkpoint,
-            resume=not args.restart,
+            resume=resume,
             max_steps=args.max_steps,
             progress=False if args.no_progress else None,
         )
@@ -173,7 +231,7 @@ def main(argv=None) -> int:
             f"jaxrod fit: interrupted; progress saved in {checkpoint} (run again to resume)",
             file=sys.stderr,
         )
-        return 130
+        return EXIT_INTERRUPTED
     except FitError as err:
         return fail(str(err), EXIT_FAILED)
     except (FitConfigError, TargetError, ValueError) as err:

@@ -92,15 +92,13 @@ def run_scene(
     if solve:
         spec = spec.replace_solve(**solve)
     scene = spec.build()
+    # the comparison rod is read and validated before any simulation: a bad one fails fast
+    compare_spec = None if compare == "none" else spec.comparison(compare, compare_value)
+    compare_scene = None if compare_spec is None else compare_spec.build()
     outputs = ("r", "theta", "kappa", "tip")
     result = jaxrod.simulate(scene, outputs=outputs, throw=False, kappa_limit=kappa_limit)
-    if compare == "none":
-        compare_spec = None
-    else:
-        compare_spec = spec.comparison(compare, compare_value)
-    compare_scene = compare_result = None
+    compare_result = None
     if compare_spec is not None:
-        compare_scene = compare_spec.build()
         compare_result = jaxrod.simulate(
             compare_scene,
             s=result.s,

@@ -9,8 +9,12 @@ SCENE is a preset name (`jaxrod scenes`) or a path to a scene TOML file. Each co
 own module with a `register(subparsers)` function; `main` builds the parser from `COMMANDS`.
 
 Exit status: 0 success; 1 a fit failed (or a bug: the message says so); 2 bad input (unknown
-scene, malformed file, bad option); 3 an invalid result; 4 a fit stopped early by `--max-steps`;
-130 interrupted.
+scene, malformed file, bad option, an output path that is an input or cannot be written); 3 an
+invalid result; 4 a fit stopped early by `--max-steps`; 130 interrupted.
+
+Before any work, `main` checks every output path a command declares (`_common.output_option`)
+against its inputs (`_common.scene_inputs`); no Python traceback reaches the user: an exception no
+check caught is reported as a bug (`jaxrod.io.internal_error`, exit status 1).
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import argparse
 import sys
 
 from . import _scenes, _simulate
-from ._common import EXIT_BAD_INPUT, fail
+from ._common import EXIT_BAD_INPUT, check_paths, fail
 
 __all__ = ["main", "COMMANDS"]
 
@@ -42,8 +46,14 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Entry point of the `jaxrod` console script. Returns the exit status."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    """Entry point of the `jaxrod` console script. Returns the exit status (argparse's own exits,
+    `--help` and usage errors, are returned too, not raised)."""
+    from jaxrod.io import guarded
+
+    return guarded("jaxrod", _main, list(sys.argv[1:] if argv is None else argv))
+
+
+def _main(argv) -> int:
     if argv and argv[0] == "fit":
         import importlib
 
@@ -52,12 +62,16 @@ def main(argv=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)  # the application edge: float64 throughout
+    from jaxrod.io import OutputPathError, SceneError, argv_problem
+
+    if argv_problem(argv):
+        return fail(argv_problem(argv), EXIT_BAD_INPUT)
     args = parser().parse_args(argv)
-    from jaxrod.io import SceneError
 
     try:
+        check_paths(args)  # before any work: no output may be an input, or be unwritable
         return args.func(args)
-    except SceneError as err:
+    except (SceneError, OutputPathError) as err:
         return fail(str(err), EXIT_BAD_INPUT)
     except ValueError as err:
         return fail(str(err), EXIT_BAD_INPUT)

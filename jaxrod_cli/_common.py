@@ -1,4 +1,6 @@
-"""What the commands share: exit statuses, error messages, the scene options and loading."""
+"""What the commands share: exit statuses, error messages, the scene options and loading, and
+the declaration of every path a command reads or writes (checked by `check_paths` before any work).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +10,7 @@ EXIT_OK = 0
 EXIT_BUG = 1
 EXIT_BAD_INPUT = 2
 EXIT_INVALID = 3
+EXIT_INTERRUPTED = 130
 
 
 def solve_options(p):
@@ -27,8 +30,11 @@ def solve_options(p):
         choices=("equation", "appendix"),
         help="theta prefactor: equation (4.9) or the appendix code's",
     )
-    p.add_argument("--points", type=int, metavar="N", help="N+1 output points along the rod")
-    p.add_argument("--frames", type=int, metavar="T", help="number of frames")
+    from jaxrod.io import integer
+
+    # the ranges are the scene's (`solve.points` >= 1, ...): its reader checks and names them
+    p.add_argument("--points", type=integer(), metavar="N", help="N+1 output points along the rod")
+    p.add_argument("--frames", type=integer(), metavar="T", help="number of frames")
     p.add_argument("--t-end", type=float, metavar="X", help="last time")
 
 
@@ -58,8 +64,50 @@ def compare_value(text):
         return text
     try:
         return float(text)
-    except ValueError:
+    except (TypeError, ValueError):
         raise ValueError(f"`--compare-value` must be mean, base, tip or a number, got {text!r}")
+
+
+# --------------------------------------------------------------------------------------------------
+# Paths: every input and output a command names, checked together before any work
+# --------------------------------------------------------------------------------------------------
+
+
+def scene_inputs(parser, **labels) -> None:
+    """Declare arguments of `parser` that name scenes it reads (a preset or a TOML file), e.g.
+    `scene_inputs(p, scene="the scene SCENE")`: no output may be the file they resolve to."""
+    known = parser.get_default("_inputs") or ()
+    parser.set_defaults(_inputs=(*known, *labels.items()))
+
+
+def output_option(parser, flag: str, *, group=None, **kwargs):
+    """`add_argument(flag, **kwargs)` for a file the command writes (to `group` if given, e.g. a
+    mutually exclusive group of `parser`). `check_paths` refuses, before any work, a path that is
+    an input, another output, a folder, a device or unwritable, and replaces the value by the
+    resolved path to write. Any new output option must be added this way."""
+    action = (group or parser).add_argument(flag, **kwargs)
+    known = parser.get_default("_outputs") or ()
+    parser.set_defaults(_outputs=(*known, (action.dest, flag)))
+    return action
+
+
+def check_paths(args) -> None:
+    """Check the outputs declared with `output_option` against the inputs declared with
+    `scene_inputs` and against each other; raises `jaxrod.io.OutputPathError`."""
+    from jaxrod.io import check_output_file, scene_file
+
+    avoid = []
+    for dest, label in getattr(args, "_inputs", ()):
+        path = scene_file(getattr(args, dest, None))
+        if path is not None:
+            avoid.append((label, path))
+    for dest, flag in getattr(args, "_outputs", ()):
+        value = getattr(args, dest, None)
+        if value is None:
+            continue
+        resolved = check_output_file(value, flag, avoid=avoid)
+        avoid.append((f"the output of `{flag}`", resolved))
+        setattr(args, dest, str(resolved))
 
 
 def fail(message: str, code: int) -> int:

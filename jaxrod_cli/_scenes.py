@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ._common import load_spec, solve_options
+from ._common import load_spec, scene_inputs, solve_options
 
 
 def register(sub) -> None:
@@ -12,6 +12,7 @@ def register(sub) -> None:
     show = sub.add_parser("show", help="print a scene's resolved parameters")
     show.add_argument("scene", help="preset name or scene TOML path")
     solve_options(show)
+    scene_inputs(show, scene="the scene")
     show.set_defaults(func=cmd_show)
 
 

@@ -12,19 +12,36 @@ from __future__ import annotations
 import json
 import sys
 
-from ._common import EXIT_INVALID, compare_value, fail, load_spec, solve_options
+from ._common import (
+    EXIT_INVALID,
+    compare_value,
+    fail,
+    load_spec,
+    output_option,
+    scene_inputs,
+    solve_options,
+)
+
+# what the pictures can be drawn at: below 10 dpi the labels' fonts cannot be sized; a frame of
+# 6 x 6 inches at 600 dpi is 3600^2 pixels (39 MB); a GIF holds at most 655 s per frame
+MIN_DPI, MAX_DPI = 10, 600
+MIN_FPS, MAX_FPS = 0.01, 1000.0
 
 
 def register(sub) -> None:
     """Add the `simulate` command to the subparsers `sub`."""
+    from jaxrod.io import integer, number
+
     sim = sub.add_parser("simulate", help="simulate a scene; print validity and metrics")
     sim.add_argument("scene", help="preset name or scene TOML path")
     solve_options(sim)
-    sim.add_argument("--out", metavar="RUN.npz", help="write the arrays and the scene to an npz")
+    # every file written is declared here, so that it is checked before any work (`check_paths`)
+    output_option(sim, "--out", metavar="RUN.npz", help="write the arrays and the scene to an npz")
     movie = sim.add_mutually_exclusive_group()
-    movie.add_argument("--gif", metavar="PATH", help="write an animated GIF")
-    movie.add_argument("--mp4", metavar="PATH", help="write an MP4 video")
-    sim.add_argument("--png", metavar="PATH", help="write a picture of overlaid snapshots")
+    output_option(sim, "--gif", group=movie, metavar="PATH", help="write an animated GIF")
+    output_option(sim, "--mp4", group=movie, metavar="PATH", help="write an MP4 video")
+    output_option(sim, "--png", metavar="PATH", help="write a picture of overlaid snapshots")
+    scene_inputs(sim, scene="the scene", compare="the comparison scene (`--compare`)")
     sim.add_argument(
         "--compare",
         metavar="ROD",
@@ -37,11 +54,14 @@ def register(sub) -> None:
         help="the comparison constant: mean (default), base, tip or a number",
     )
     sim.add_argument(
-        "--distance-until", type=float, metavar="T", help="also report the tip distance over [0, T]"
+        "--distance-until",
+        type=number(minimum=0.0),
+        metavar="T",
+        help="also report the tip distance over [0, T]",
     )
     sim.add_argument(
         "--kappa-limit",
-        type=float,
+        type=number(positive=True),
         default=20.0,
         help="curvature limit of the small-curvature model (default 20)",
     )
@@ -50,9 +70,21 @@ def register(sub) -> None:
         action="store_true",
         help="write outputs even when the result is invalid (marked invalid)",
     )
-    sim.add_argument("--fps", type=float, default=13.0, help="animation frame rate (default 13)")
-    sim.add_argument("--stride", type=int, default=1, help="animate every STRIDE-th frame")
-    sim.add_argument("--dpi", type=int, default=80, help="animation resolution (default 80)")
+    sim.add_argument(
+        "--fps",
+        type=number(minimum=MIN_FPS, maximum=MAX_FPS),
+        default=13.0,
+        help="animation frame rate (default 13)",
+    )
+    sim.add_argument(
+        "--stride", type=integer(minimum=1), default=1, help="animate every STRIDE-th frame"
+    )
+    sim.add_argument(
+        "--dpi",
+        type=integer(minimum=MIN_DPI, maximum=MAX_DPI),
+        default=80,
+        help="animation resolution (default 80)",
+    )
     sim.add_argument("--no-progress", action="store_true", help="no progress bar")
     sim.add_argument("--json", action="store_true", help="print the metrics as JSON at the end")
 
@@ -64,8 +96,6 @@ def cmd_simulate(args) -> int:
     from jaxrod.pipeline import first_period_indices, format_metrics, frames_for_render, run_scene
 
     spec = load_spec(args)
-    if args.stride < 1:
-        raise ValueError(f"`--stride` must be >= 1, got {args.stride}")
     run = run_scene(
         spec,
         compare=args.compare,
