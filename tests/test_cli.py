@@ -144,10 +144,12 @@ def test_snapshot_png_draws_a_tube_not_dots(tmp_path):
     assert mid.any(axis=0).all()
 
 
+# B'/B = -240 makes the solutions grow like e^(240 s): they overflow. (With R = 10 e^(-100 s), B =
+# E pi R^4 / 4 itself would underflow to 0 beyond s = 1.89, which the scene reader now refuses.)
 OVERFLOW = """
 [rod]
 length = 2.0
-radius = "10*exp(-100*s)"
+radius = "10*exp(-60*s)"
 density = 1.5
 youngs_modulus = 1e9
 [drive]

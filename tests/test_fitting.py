@@ -391,3 +391,109 @@ def test_very_stiff_rod_is_flagged(tmp_path):
     names = analysis["names"]
     shift = np.array([1.0 if n.startswith("log_radius") else 0.0 for n in names])
     assert np.linalg.norm(analysis["J"] @ shift) < 0.1 * NOISE / L
+
+
+# --------------------------------------------------------------------------------------------------
+# Resume, proven (issue 13): interrupted anywhere, the resumed fit is the uninterrupted one
+# --------------------------------------------------------------------------------------------------
+
+
+class _InterruptingBar:
+    """A stand-in for the fit's tqdm bar that raises KeyboardInterrupt (as Ctrl-C would) at its
+    `at`-th `update`. The bar is updated in the middle of a step's bookkeeping (after the step and
+    its history, before the early-stopping counters), the worst moment to be interrupted."""
+
+    calls = 0
+    at = None
+
+    def __init__(self, *args, **kwargs):
+        pass
+
+    def update(self, n=1):
+        type(self).calls += 1
+        if type(self).calls == type(self).at:
+            raise KeyboardInterrupt
+
+    def set_postfix(self, **kwargs):
+        pass
+
+    def close(self):
+        pass
+
+
+def _same_fit(a, b):
+    """Bit for bit: parameters, loss and every step's loss of every start."""
+    assert a.complete and b.complete
+    for k in b.params:
+        np.testing.assert_array_equal(np.asarray(a.params[k]), np.asarray(b.params[k]), err_msg=k)
+    assert a.loss == b.loss
+    assert [s["history"] for s in a.starts] == [s["history"] for s in b.starts]
+
+
+def test_interrupted_anywhere_resumes_to_the_uninterrupted_fit(
+    centerline_fit, tmp_path, monkeypatch
+):
+    path = centerline_fit["path"]
+    # early stopping that matters (patience 2, rtol 5%: L-BFGS stops after 3-4 steps): a checkpoint
+    # whose counters were saved half-updated would stop a phase at another step, another result
+    config = fitting.FitConfig(
+        **{
+            **CONFIG.as_dict(),
+            "starts": 2,
+            "adam_steps": 6,
+            "lbfgs_steps": 6,
+            "polish_steps": 3,
+            "patience": 2,
+            "rtol": 0.05,
+        }
+    )
+    whole = fitting.fit(path, config, progress=False)
+    first = len(whole.starts[0]["history"])
+    steps = first + len(whole.starts[1]["history"])
+    assert first < 15 and steps >= 20  # a phase stopped early, and both starts ran
+    # the bar's update 1 is its start, update k + 1 comes with step k (and one more when a phase
+    # stops early): interrupted in Adam, at each L-BFGS step up to and at its early stop, in the
+    # polish, in start 2, at the very end, and twice in one run (at 4, then 6 more)
+    plans = [[3], [8], [9], [10], [11], [12], [first + 1], [first + 4], [steps], [4, 6]]
+    for plan in plans:
+        ck = tmp_path / f"checkpoint-{'-'.join(map(str, plan))}.npz"
+        for at in plan:
+            monkeypatch.setattr(fitting._fit, "tqdm", _InterruptingBar)
+            monkeypatch.setattr(_InterruptingBar, "calls", 0)
+            monkeypatch.setattr(_InterruptingBar, "at", at)
+            with pytest.raises(KeyboardInterrupt):
+                fitting.fit(path, config, checkpoint=ck, progress=False)
+            monkeypatch.undo()
+            assert ck.exists(), plan
+        resumed = fitting.fit(path, config, checkpoint=ck, progress=False)
+        assert resumed.info["resumed_from_step"] > 0, plan
+        _same_fit(resumed, whole)
+
+
+def test_cli_resumes_says_so_and_refuses_another_fit_without_force(centerline_fit, tmp_path):
+    from fitting import cli
+    from jaxrod.io import file_mode
+
+    out = tmp_path / "out"
+    argv = [str(centerline_fit["path"]), *CLI_FLAGS, "--out", str(out)]
+    assert cli.main([*argv, "--max-steps", "7"]) == 4
+    import contextlib
+    import io
+
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        assert cli.main(argv) == 0
+    assert "resuming from checkpoint: start 1, step 7 " in text.getvalue()
+    # every file the fit writes has the mode the umask gives (not mkstemp's 0600)
+    for name in ("fit.toml", "report.json", "checkpoint.npz", "loss.png", "radius.png"):
+        assert (out / name).stat().st_mode & 0o777 == file_mode(), name
+    report = (out / "report.json").read_bytes()
+    # another fit (another seed) into the same folder: refused, nothing touched
+    assert cli.main([*argv, "--seed", "1", "--max-steps", "2"]) == 2
+    assert (out / "report.json").read_bytes() == report
+    # with --force it replaces the earlier result: the old outputs go at once
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        assert cli.main([*argv, "--seed", "1", "--max-steps", "2", "--force"]) == 4
+    assert "replacing the earlier result" in text.getvalue()
+    assert sorted(p.name for p in out.iterdir()) == ["checkpoint.npz"]
