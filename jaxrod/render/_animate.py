@@ -19,8 +19,8 @@ from ._draw import (
     RodStyle,
     display_half_width,
     draw_rod,
-    figure_rgb,
     new_figure,
+    update_rod,
     view_limits,
 )
 
@@ -85,7 +85,13 @@ class Frames:
 
 
 class _Painter:
-    """Draws frames of one `Frames` on one reused figure."""
+    """Draws frames of one `Frames` on one reused figure.
+
+    The static part (axes, grid, ticks, title, colour bar) is drawn once and kept as a background;
+    each frame restores it and draws only the moving artists, which are created once and updated
+    in place (matplotlib's blitting). The pictures are those of drawing every frame from scratch
+    (`benchmarks/render_gif.py` measures both, `tests/test_render.py` compares their pixels).
+    """
 
     def __init__(
         self,
@@ -99,10 +105,10 @@ class _Painter:
     ):
         self.f = frames
         self.fig, self.ax = new_figure(size, dpi)
-        f = frames
+        f, ax = frames, self.ax
         xlim, ylim = view_limits([f.r, f.compare_r])
-        self.ax.set_xlim(*xlim)
-        self.ax.set_ylim(*ylim)
+        ax.set_xlim(*xlim)
+        ax.set_ylim(*ylim)
         L = f.length
         top = max(
             np.nanmax(np.abs(f.radius)) if f.radius is not None else 0.0,
@@ -121,13 +127,68 @@ class _Painter:
             import matplotlib.cm as cm
 
             mappable = cm.ScalarMappable(norm=self.norm, cmap="Reds")
-            self.fig.colorbar(mappable, ax=self.ax, fraction=0.04, pad=0.02, label=r"$\rho(s)$")
+            self.fig.colorbar(mappable, ax=ax, fraction=0.04, pad=0.02, label=r"$\rho(s)$")
         self.tip_trace = tip_trace
         self.time_label = time_label
         self.distance = cumulative_path_length(f.tip) if tip_trace else None
         if f.title:
-            self.ax.set_title(f.title, fontsize=9, color="#606060")
-        self._artists = []
+            ax.set_title(f.title, fontsize=9, color="#606060")
+        # the moving artists, in the order (and z-order) a full redraw draws them
+        self._compare = self._rod = self._marks = self._trace = None
+        self._distance_text = self._time_text = None
+        animated = []
+        if f.compare_r is not None:
+            self._compare = draw_rod(
+                ax,
+                f.compare_r[0],
+                self._half(self.compare_half),
+                style=RodStyle(
+                    colour=GHOST_COLOUR,
+                    alpha=0.25,
+                    line_colour=GHOST_COLOUR,
+                    line_width=0.8,
+                    zorder=1.0,
+                ),
+            )
+            animated += self._compare
+        self._rod = draw_rod(ax, f.r[0], self._half(self.half), density=f.density, norm=self.norm)
+        animated += self._rod
+        if len(f.marks):
+            (self._marks,) = ax.plot([], [], "o", color="#d62728", ms=5, zorder=5)
+            animated.append(self._marks)
+        if tip_trace:
+            (self._trace,) = ax.plot([], [], color="#d97706", lw=0.9, alpha=0.9, zorder=3)
+            self._distance_text = ax.text(
+                0.98,
+                0.03,
+                "",
+                transform=ax.transAxes,
+                ha="right",
+                va="bottom",
+                fontsize=9,
+                color="#b45309",
+            )
+            animated += [self._trace, self._distance_text]
+        if time_label:
+            self._time_text = ax.text(
+                0.03,
+                0.95,
+                "",
+                transform=ax.transAxes,
+                ha="left",
+                va="top",
+                fontsize=14,
+                color="#9a9a9a",
+                family="serif",
+            )
+            animated.append(self._time_text)
+        for a in animated:
+            a.set_animated(True)
+        # matplotlib's own drawing order: by z-order, ties in the order the artists were added
+        order = {id(a): i for i, a in enumerate(ax.get_children())}
+        self._animated = sorted(animated, key=lambda a: (a.get_zorder(), order[id(a)]))
+        self.fig.canvas.draw()  # everything but the animated artists
+        self._background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
 
     @staticmethod
     def _width(radius, scale_ref, L, fraction):
@@ -138,64 +199,33 @@ class _Painter:
     def _half(self, half):
         return half if half is not None else 0.012 * self.f.length
 
-    def draw(self, k: int, trace_from: int = 0):
-        for a in self._artists:
-            a.remove()
-        self._artists = []
+    def draw(self, k: int, trace_from: int = 0) -> np.ndarray:
+        """Frame `k` as an (H, W, 3) uint8 array (the tip trace from frame `trace_from`)."""
+        return self.draw_rgba(k, trace_from)[..., :3].copy()
+
+    def draw_rgba(self, k: int, trace_from: int = 0) -> np.ndarray:
+        """Frame `k` as the canvas's own (H, W, 4) RGBA buffer: no copy, valid until the next
+        draw."""
         f, ax = self.f, self.ax
-        if f.compare_r is not None:
-            self._artists += draw_rod(
-                ax,
-                f.compare_r[k],
-                self._half(self.compare_half),
-                style=RodStyle(
-                    colour=GHOST_COLOUR,
-                    alpha=0.25,
-                    line_colour=GHOST_COLOUR,
-                    line_width=0.8,
-                    zorder=1.0,
-                ),
-            )
-        self._artists += draw_rod(
-            ax, f.r[k], self._half(self.half), density=f.density, norm=self.norm
-        )
-        for s_mark in f.marks:
-            x = np.interp(s_mark, f.s, f.r[k, :, 0])
-            y = np.interp(s_mark, f.s, f.r[k, :, 1])
-            self._artists += ax.plot([x], [y], "o", color="#d62728", ms=5, zorder=5)
+        if self._compare is not None:
+            update_rod(self._compare, f.compare_r[k], self._half(self.compare_half))
+        update_rod(self._rod, f.r[k], self._half(self.half))
+        if self._marks is not None:
+            x = [np.interp(m, f.s, f.r[k, :, 0]) for m in f.marks]
+            y = [np.interp(m, f.s, f.r[k, :, 1]) for m in f.marks]
+            self._marks.set_data(x, y)
         if self.tip_trace:
             tip = f.tip[trace_from : k + 1]
-            self._artists += ax.plot(
-                tip[:, 0], tip[:, 1], color="#d97706", lw=0.9, alpha=0.9, zorder=3
-            )
+            self._trace.set_data(tip[:, 0], tip[:, 1])
             dist = self.distance[k] - self.distance[trace_from]
-            self._artists.append(
-                ax.text(
-                    0.98,
-                    0.03,
-                    f"tip travelled {dist:.3f}",
-                    transform=ax.transAxes,
-                    ha="right",
-                    va="bottom",
-                    fontsize=9,
-                    color="#b45309",
-                )
-            )
+            self._distance_text.set_text(f"tip travelled {dist:.3f}")
         if self.time_label:
-            self._artists.append(
-                ax.text(
-                    0.03,
-                    0.95,
-                    f"t = {f.t[k]:.2f}",
-                    transform=ax.transAxes,
-                    ha="left",
-                    va="top",
-                    fontsize=14,
-                    color="#9a9a9a",
-                    family="serif",
-                )
-            )
-        return figure_rgb(self.fig)
+            self._time_text.set_text(f"t = {f.t[k]:.2f}")
+        canvas = self.fig.canvas
+        canvas.restore_region(self._background)
+        for a in self._animated:
+            ax.draw_artist(a)
+        return np.asarray(canvas.buffer_rgba())
 
 
 def render_animation(
@@ -250,30 +280,45 @@ def render_animation(
 
 
 def _write(path, fmt, painter, indices, fps, progress):
-    import imageio.v2 as imageio
     from tqdm.auto import tqdm
 
+    bar = tqdm(
+        indices, desc=f"rendering {path.name}", unit="frame", disable=not progress, leave=False
+    )
     if fmt == "gif":
-        writer = imageio.get_writer(path, mode="I", duration=1000.0 / fps, loop=0)
-    else:
-        writer = imageio.get_writer(
-            path,
-            fps=fps,
-            codec="libx264",
-            macro_block_size=1,
-            ffmpeg_log_level="error",
-            pixelformat="yuv420p",
-        )
+        return _write_gif(path, painter, bar, indices, fps)
+    import imageio.v2 as imageio
+
+    writer = imageio.get_writer(
+        path,
+        fps=fps,
+        codec="libx264",
+        macro_block_size=1,
+        ffmpeg_log_level="error",
+        pixelformat="yuv420p",
+    )
     try:
-        for k in tqdm(
-            indices, desc=f"rendering {path.name}", unit="frame", disable=not progress, leave=False
-        ):
+        for k in bar:
             image = painter.draw(k)
-            if fmt == "mp4":  # yuv420p needs even sizes
-                image = image[: image.shape[0] // 2 * 2, : image.shape[1] // 2 * 2]
-            writer.append_data(image)
+            # yuv420p needs even sizes
+            writer.append_data(image[: image.shape[0] // 2 * 2, : image.shape[1] // 2 * 2])
     finally:
         writer.close()
+        bar.close()
+    return path
+
+
+def _write_gif(path, painter, bar, indices, fps):
+    from ..io import atomic_write_bytes
+    from ._gif import SAMPLE_FRAMES, GifPalette, write_gif
+
+    picks = np.unique(np.linspace(0, len(indices) - 1, SAMPLE_FRAMES).round().astype(int))
+    palette = GifPalette(painter.draw_rgba(indices[int(i)]) for i in picks)
+    try:
+        frames = [palette.index(painter.draw_rgba(k)) for k in bar]
+    finally:
+        bar.close()
+    atomic_write_bytes(path, write_gif(frames, palette, fps))
     return path
 
 

@@ -102,6 +102,20 @@ def draw_rod(
     return artists
 
 
+def update_rod(artists, r, half_width) -> None:
+    """Move the artists `draw_rod` returned to the centre-line `r` (same number of points), in
+    place: the tube's polygon or quads and the centre-line (for animations that reuse artists)."""
+    r = np.asarray(r, dtype=float)
+    left, right = tube_outline(r, half_width)
+    tube = artists[0]
+    if isinstance(tube, PolyCollection):
+        tube.set_verts(np.stack([left[:-1], left[1:], right[1:], right[:-1]], axis=1))
+    else:
+        tube.set_xy(np.concatenate([left, right[::-1]]))
+    for line in artists[1:]:
+        line.set_data(r[:, 0], r[:, 1])
+
+
 def display_half_width(radius, length: float, fraction: float = 0.045):
     r"""Scale $R(s)$ for display: the widest point gets half-width `fraction * L`.
 
