@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _problem as P
+from . import _uncertainty
 from ._fit import FitResult
 from ._report import prediction_data_units, predictions
 
@@ -100,22 +100,9 @@ def plots(
 
     s = np.linspace(0.0, L, 200)
     fig, ax = plt.subplots(figsize=(6, 3.6))
-    prof = problem.radius_data(res.params)
-    R = np.asarray(jax.vmap(prof)(jnp.asarray(s)))
+    R, band = _uncertainty.radius_band(problem, res.params, analysis, s)
     ax.plot(s, R, color="C3", label="fitted R(s)")
-    if "radius" in res.params:
-        names = P.parameter_names(problem)["radius"]
-        idx = [analysis["names"].index(n) for n in names]
-        cov = analysis["cov"][np.ix_(idx, idx)]
-        p = jnp.asarray(res.params["radius"])
-
-        def logR(pv):
-            return jnp.log(
-                jax.vmap(problem.radius_data({**res.params, "radius": pv}))(jnp.asarray(s))
-            )
-
-        Js = np.asarray(jax.jacfwd(logR)(p))
-        band = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Js, cov, Js), 0))
+    if band is not None:
         ok = np.isfinite(band) & (band < 5)
         ax.fill_between(
             s[ok],
@@ -127,7 +114,7 @@ def plots(
         )
         if problem.radius_family == "logspline":
             kn = np.linspace(0.0, L, problem.knots)
-            ax.plot(kn, np.exp(np.asarray(p)), "o", color="C3")
+            ax.plot(kn, np.exp(np.asarray(res.params["radius"])), "o", color="C3")
     base_R = np.asarray(jax.vmap(problem.base_scene.rod.radius)(jnp.asarray(s)))
     ax.plot(s, np.broadcast_to(base_R, s.shape), "--", color="0.5", label="start / base scene")
     if truth_radius is not None:

@@ -1,5 +1,5 @@
 """The report data of a fit and what it writes: `fit.toml` (runs in `jaxrod simulate` as is),
-`report.json` and the pictures (`fitting._plots`)."""
+`report.json`, `report.html` (`fitting._html_report`) and the pictures (`fitting._plots`)."""
 
 from __future__ import annotations
 
@@ -559,9 +559,15 @@ def _count(history) -> dict:
 
 
 def write_outputs(
-    res: FitResult, out_dir: str, base_spec=None, truth_radius=None, pictures: bool = True
+    res: FitResult,
+    out_dir: str,
+    base_spec=None,
+    truth_radius=None,
+    pictures: bool = True,
+    html: bool = True,
 ) -> dict:
-    """Write fit.toml, report.json and the PNGs into `out_dir` (atomically). Returns the report."""
+    """Write fit.toml, report.json, report.html (unless `html=False`) and the PNGs (unless
+    `pictures=False`) into `out_dir`, atomically. Returns the report."""
     analysis = _uncertainty.analyse(res.problem, res.params)
     statements = identifiability_statements(res, analysis)
     toml_text = scene_toml(res, base_spec, statements)
@@ -606,6 +612,11 @@ def write_outputs(
     atomic_write_text(
         os.path.join(out_dir, "report.json"), json.dumps(report, indent=2, default=_json_default)
     )
+    if html:
+        from ._html_report import report_html
+
+        page = report_html(res, analysis, report, spec, truth_radius)
+        atomic_write_text(os.path.join(out_dir, "report.html"), page)
     if pictures:
         from ._plots import plots
 

@@ -176,3 +176,23 @@ def analyse(problem: P.Problem, params: dict) -> dict:
         "n_params": p,
         "regime": _stiffness_regime(problem, params),
     }
+
+
+def radius_band(problem: P.Problem, params: dict, analysis: dict, s):
+    r"""The fitted $R(s)$ at `s` (data units) and the standard error of $\log R(s)$ there (the
+    Jacobian of $\log R$ with respect to the radius parameters, through their covariance), or
+    None when the radius is not fitted. The band $R e^{\pm \text{se}}$ is one standard error."""
+    s = jnp.asarray(np.asarray(s, dtype=float))
+    R = np.asarray(jax.vmap(problem.radius_data(params))(s))
+    if "radius" not in params:
+        return R, None
+    names = P.parameter_names(problem)["radius"]
+    idx = [analysis["names"].index(n) for n in names]
+    cov = analysis["cov"][np.ix_(idx, idx)]
+
+    def log_r(pv):
+        return jnp.log(jax.vmap(problem.radius_data({**params, "radius": pv}))(s))
+
+    Js = np.asarray(jax.jacfwd(log_r)(jnp.asarray(params["radius"])))
+    band = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Js, cov, Js), 0))
+    return R, band

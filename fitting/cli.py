@@ -189,7 +189,8 @@ def main(argv=None) -> int:
     )
     for line in report["identifiability"]["statements"]:
         print(f"  - {line}")
-    print(f"wrote {out_dir}/fit.toml, report.json" + ("" if args.no_plots else ", PNGs"))
+    written = "fit.toml, report.json, report.html" + ("" if args.no_plots else ", PNGs")
+    print(f"wrote {out_dir}/{written}")
     return 0
 
 

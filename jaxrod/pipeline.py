@@ -31,6 +31,9 @@ __all__ = [
     "compute_metrics",
     "format_metrics",
     "frames_for_render",
+    "frames_from_arrays",
+    "write_html",
+    "write_saved_html",
     "first_period_indices",
 ]
 
@@ -201,42 +204,162 @@ def format_metrics(m: dict) -> str:
 
 def frames_for_render(run: Run, *, marks=True):
     """The `jaxrod.render.Frames` of a run (radius, density colour when it varies, comparison)."""
+    res = run.result
+    return frames_from_arrays(
+        run.spec,
+        run.scene,
+        res.t,
+        res.s,
+        res.r,
+        scheme=res.scheme,
+        amplitude=res.amplitude,
+        ok=run.ok,
+        compare_scene=run.compare_scene,
+        compare_r=None if run.compare_result is None else run.compare_result.r,
+        marks=marks,
+    )
+
+
+def frames_from_arrays(
+    spec: SceneSpec,
+    scene,
+    t,
+    s,
+    r,
+    *,
+    scheme: str,
+    amplitude: str,
+    ok: bool = True,
+    compare_scene=None,
+    compare_r=None,
+    marks: bool = True,
+):
+    """`frames_for_render` from plain arrays and the scene (e.g. a run read back from an npz):
+    R(s) and rho(s) evaluated at `s`, density colour only where it varies, the comparison rod and
+    the points where the two densities are equal (Figure 5.4's red dot)."""
     import jax
     import jax.numpy as jnp
 
     from .render import Frames
 
-    res = run.result
-    s = jnp.asarray(res.s)
-    radius = np.asarray(jax.vmap(run.scene.rod.radius)(s))
-    density = np.asarray(jax.vmap(run.scene.rod.density)(s))
+    s_j = jnp.asarray(s)
+    radius = np.asarray(jax.vmap(scene.rod.radius)(s_j))
+    density = np.asarray(jax.vmap(scene.rod.density)(s_j))
     varies = np.ptp(density) > 1e-6 * max(abs(float(np.mean(density))), 1e-300)
-    compare_r = compare_radius = None
+    compare_radius = None
     mark_s = []
-    if run.compare_result is not None:
-        compare_r = np.asarray(run.compare_result.r)
-        compare_radius = np.asarray(jax.vmap(run.compare_scene.rod.radius)(s))
+    if compare_r is not None:
+        compare_r = np.asarray(compare_r)
+        compare_radius = np.asarray(jax.vmap(compare_scene.rod.radius)(s_j))
         if marks and varies:
-            # where the two densities are equal (Figure 5.4's red dot)
-            rho_c = np.asarray(jax.vmap(run.compare_scene.rod.density)(s))
+            rho_c = np.asarray(jax.vmap(compare_scene.rod.density)(s_j))
             diff = density - rho_c
             idx = np.nonzero(np.sign(diff[1:]) * np.sign(diff[:-1]) < 0)[0]
+            s_np = np.asarray(s)
             for i in idx:
-                s0, s1 = float(s[i]), float(s[i + 1])
+                s0, s1 = float(s_np[i]), float(s_np[i + 1])
                 mark_s.append(s0 + (s1 - s0) * diff[i] / (diff[i] - diff[i + 1]))
-    status = "" if run.ok else "  [INVALID RESULT]"
-    title = f"{run.spec.name or run.spec.source}  ({res.scheme}, amplitude={res.amplitude}){status}"
+    status = "" if ok else "  [INVALID RESULT]"
+    title = f"{spec.name or spec.source}  ({scheme}, amplitude={amplitude}){status}"
     return Frames(
-        res.t,
-        res.s,
-        res.r,
+        t,
+        s,
+        r,
         radius=radius,
         density=density if varies else None,
         compare_r=compare_r,
         compare_radius=compare_radius,
         marks=mark_s,
         title=title,
-        length=run.spec.length,
+        length=spec.length,
+    )
+
+
+def write_html(path, run: Run, *, fps: float = 13.0):
+    """The HTML viewer of a run (`jaxrod.render.write_run_html`): the animated rod with R(s),
+    density, comparison rod, hover read-outs of s, theta, kappa, the validity report (an invalid
+    result in red) and the metrics. Returns the path written."""
+    from .render import write_run_html
+
+    res = run.result
+    compare = run.compare_result
+    return write_run_html(
+        path,
+        frames_for_render(run),
+        theta=None if res.theta is None else np.asarray(res.theta),
+        kappa=None if res.kappa is None else np.asarray(res.kappa),
+        validity=res.validity.as_dict(),
+        report=res.validity.report(),
+        name=run.spec.name or str(run.spec.source),
+        source=str(run.spec.source),
+        scheme=res.scheme,
+        amplitude=res.amplitude,
+        metrics=format_metrics(run.metrics),
+        compare_validity=None if compare is None else compare.validity.as_dict(),
+        compare_name=None if run.compare_spec is None else run.compare_spec.name,
+        fps=fps,
+    )
+
+
+def write_saved_html(path, saved: dict, *, source: str | None = None, fps: float = 13.0):
+    """The HTML viewer of a run read back with `jaxrod.io.read_npz` (the scene TOML it holds gives
+    R(s), rho(s) and the comparison rod). Returns the path written."""
+    from .io import scene_from_toml
+    from .render import write_run_html
+
+    for key in ("t", "s", "r", "scene_toml"):
+        if key not in saved:
+            raise ValueError(f"{source or 'the run file'}: has no `{key}` (not a run to view).")
+    spec = scene_from_toml(saved["scene_toml"], f"{source or 'npz'}:scene_toml")
+    compare_scene = compare_validity = compare_name = None
+    compare_r = saved.get("compare_r")
+    if compare_r is not None:
+        if "compare_toml" not in saved:
+            raise ValueError(f"{source or 'the run file'}: `compare_r` without `compare_toml`.")
+        compare_spec = scene_from_toml(saved["compare_toml"], f"{source or 'npz'}:compare_toml")
+        compare_scene, compare_name = compare_spec.build(), compare_spec.name
+        ok_c = bool(saved.get("compare_valid", True))
+        compare_validity = {
+            "ok": ok_c,
+            "model_ok": True,
+            "problems": [] if ok_c else ["the comparison rod's result is invalid"],
+        }
+    validity = saved["validity"]
+    ok = bool(validity.get("ok")) and (compare_validity is None or compare_validity["ok"])
+    frames = frames_from_arrays(
+        spec,
+        spec.build(),
+        saved["t"],
+        saved["s"],
+        saved["r"],
+        scheme=saved.get("scheme", "?"),
+        amplitude=saved.get("amplitude", "?"),
+        ok=ok,
+        compare_scene=compare_scene,
+        compare_r=compare_r,
+    )
+    metrics = saved.get("metrics") or None
+    if metrics:
+        try:
+            metrics = format_metrics(metrics)
+        except (KeyError, TypeError):
+            import json
+
+            metrics = json.dumps(metrics, indent=1)
+    return write_run_html(
+        path,
+        frames,
+        theta=saved.get("theta"),
+        kappa=saved.get("kappa"),
+        validity=validity,
+        name=spec.name or (source or "run"),
+        source=source,
+        scheme=saved.get("scheme"),
+        amplitude=saved.get("amplitude"),
+        metrics=metrics,
+        compare_validity=compare_validity,
+        compare_name=compare_name,
+        fps=fps,
     )
 
 

@@ -1,5 +1,5 @@
 """`jaxrod simulate SCENE`: simulate a scene (and its comparison rod), print the validity report
-and the metrics, write the arrays, an animation and a picture.
+and the metrics, write the arrays, an animation, a picture and an HTML viewer.
 
 Exit status: 0 success; 2 bad input; 3 an invalid result (non-finite, unresolved or ill-conditioned
 numerics) -- nothing is written unless `--allow-invalid`, which writes the outputs marked invalid
@@ -25,6 +25,11 @@ def register(sub) -> None:
     movie.add_argument("--gif", metavar="PATH", help="write an animated GIF")
     movie.add_argument("--mp4", metavar="PATH", help="write an MP4 video")
     sim.add_argument("--png", metavar="PATH", help="write a picture of overlaid snapshots")
+    sim.add_argument(
+        "--html",
+        metavar="PATH",
+        help="write a self-contained HTML viewer (play, scrub, zoom, hover for s/theta/kappa)",
+    )
     sim.add_argument(
         "--compare",
         metavar="ROD",
@@ -104,6 +109,10 @@ def cmd_simulate(args) -> int:
             compare_toml=None if run.compare_spec is None else run.compare_spec.to_toml(),
         )
         print(f"wrote {path}")
+    if args.html:
+        from jaxrod.pipeline import write_html
+
+        print(f"wrote {write_html(args.html, run, fps=args.fps)}")
     movie = args.gif or args.mp4
     if movie or args.png:
         from jaxrod.render import render_animation, render_snapshots

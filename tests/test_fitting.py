@@ -7,8 +7,13 @@ anything), or from the finite-difference truncation error; none from printed out
 
 from __future__ import annotations
 
+import atexit
+import functools
 import json
 import math
+import pathlib
+import shutil
+import tempfile
 
 import equinox as eqx
 import jax
@@ -66,9 +71,12 @@ CLI_FLAGS = [
 ]
 
 
-@pytest.fixture(scope="module")
-def centerline_fit(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("synthetic")
+@functools.cache
+def shared_centerline_fit():
+    """The synthetic centre-line fit and its outputs, computed once per test process
+    (`tests/test_browser.py` opens its report.html)."""
+    folder = pathlib.Path(tempfile.mkdtemp(prefix="jaxrod-test-fit-"))
+    atexit.register(shutil.rmtree, folder, True)
     path = folder / "target.npz"
     np.savez(path, **demo_target(seed=3))  # = synthetic_target(truth_scene(), S, T, noise=NOISE)
     res = fitting.fit(path, CONFIG, progress=False)
@@ -76,6 +84,11 @@ def centerline_fit(tmp_path_factory):
     report = _outputs.write_outputs(res, str(out))
     truth = _problem.params_from_scene(res.problem, truth_scene())
     return {"res": res, "report": report, "out": out, "path": path, "truth": truth}
+
+
+@pytest.fixture(scope="module")
+def centerline_fit():
+    return shared_centerline_fit()
 
 
 def _z_scores(analysis, fitted, truth):
@@ -297,8 +310,11 @@ def test_cli_end_to_end_and_round_trip(centerline_fit, tmp_path):
     out = tmp_path / "cli_out"
     code = cli.main([str(centerline_fit["path"]), *CLI_FLAGS, "--out", str(out)])
     assert code == 0
-    for name in ("fit.toml", "report.json", "loss.png", "tip.png", "centerlines.png", "radius.png"):
+    names = ("fit.toml", "report.json", "report.html", "loss.png", "tip.png", "centerlines.png")
+    for name in (*names, "radius.png"):
         assert (out / name).stat().st_size > 0, name
+    page = (out / "report.html").read_text()  # one self-contained file (tests/test_browser.py)
+    assert "http://" not in page and "https://" not in page and 'class="jr-table jr-params"' in page
     import matplotlib.image
 
     img = matplotlib.image.imread(out / "radius.png")

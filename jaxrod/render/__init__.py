@@ -1,5 +1,5 @@
-"""Pictures of simulated rods (matplotlib, outside the numerical core): GIF/MP4 animations and a
-static PNG of overlaid snapshots."""
+"""Pictures of simulated rods (outside the numerical core): GIF/MP4 animations, a static PNG of
+overlaid snapshots, and self-contained HTML viewers (runs, fits, sweeps)."""
 
 from ._animate import FORMATS as FORMATS
 from ._animate import Frames as Frames
@@ -7,3 +7,12 @@ from ._animate import render_animation as render_animation
 from ._animate import render_snapshots as render_snapshots
 from ._draw import draw_rod as draw_rod
 from ._draw import tube_outline as tube_outline
+from ._html import HtmlPage as HtmlPage
+from ._html import decode_array as decode_array
+from ._html import encode_array as encode_array
+from ._html import run_html as run_html
+from ._html import sweep_html as sweep_html
+from ._html import validity_status as validity_status
+from ._html import validity_text as validity_text
+from ._html import write_run_html as write_run_html
+from ._html import write_sweep_html as write_sweep_html
