@@ -9,24 +9,10 @@ import re
 
 import numpy as np
 import pytest
+from test_cli import OVERFLOW  # a scene whose prefix solve overflows
 
 from jaxrod.io import read_npz
 from jaxrod.render import HtmlPage, decode_array, encode_array, write_sweep_html
-
-OVERFLOW = """
-[rod]
-length = 2.0
-radius = "10*exp(-100*s)"
-density = 1.5
-youngs_modulus = 1e9
-[drive]
-P = 1.0
-modes = [{ m = 5, gamma = [1, 1, 1, 1], delta = [1, 1, 1, 1] }]
-[solve]
-scheme = "prefix"
-points = 10
-frames = 3
-"""
 
 
 def page_data(text: str) -> dict:
