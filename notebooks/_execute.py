@@ -20,7 +20,7 @@ import nbformat
 from nbclient import NotebookClient
 
 HERE = Path(__file__).resolve().parent
-ENV = {"JAXROD_FIGURES_SMALL": "1", "JAXROD_NOTEBOOK_FAST": "1", "MPLBACKEND": "Agg"}
+ENV = {"JAXROD_FIGURES_SMALL": "1", "JAXROD_NOTEBOOK_FAST": "1"}
 
 
 def notebooks() -> list[Path]:
@@ -32,8 +32,9 @@ def execute(py: Path, timeout: int = 1800) -> Path:
     nb = jupytext.read(py)
     with tempfile.TemporaryDirectory() as figures:
         env = {**ENV, "JAXROD_FIGURES_DIR": figures}
-        saved = {k: os.environ.get(k) for k in env}
+        saved = {k: os.environ.get(k) for k in (*env, "MPLBACKEND")}
         os.environ.update(env)
+        os.environ.pop("MPLBACKEND", None)  # the kernel's inline backend shows the figures
         try:
             NotebookClient(
                 nb, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": HERE}}

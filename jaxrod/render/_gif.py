@@ -21,6 +21,13 @@ SAMPLE_FRAMES = 8
 COLOURS = 256
 EXACT_COLOURS = 160  # the rest: a median cut of the remaining pixels
 _MEDIAN_CUT_PIXELS = 20_000
+
+
+def _stride(image) -> int:
+    width = np.shape(image)[1] if np.ndim(image) >= 3 else 1
+    return next((k for k in (3, 5, 7, 11, 13) if width % k), 1)
+
+
 _CELL_BITS = 5  # the nearest-colour table for non-palette colours: 32^3 cells
 
 
@@ -44,7 +51,9 @@ class GifPalette:
     """
 
     def __init__(self, samples):
-        packed = np.concatenate([self.pack(a).ravel() for a in samples])
+        # every k-th pixel, k coprime to the width (so that every column is sampled, on every
+        # k-th row): the frequent colours are found all the same, at 1/k of the sorting
+        packed = np.concatenate([self.pack(a).ravel()[:: _stride(a)] for a in samples])
         values, inverse, counts = np.unique(packed, return_inverse=True, return_counts=True)
         if values.size <= COLOURS:
             chosen = values
@@ -82,13 +91,14 @@ class GifPalette:
         n = 1 << _CELL_BITS
         step = 256 // n
         centre = np.arange(n, dtype=np.float32) * step + step / 2
-        b, g, r = np.meshgrid(centre, centre, centre, indexing="ij")  # packed order: B, G, R
-        cells = np.stack([r.ravel(), g.ravel(), b.ravel()], -1)
         pal = colours.astype(np.float32)
-        # nearest colour by |c|^2 - 2 c.p + |p|^2 (one matrix product)
-        d = (pal**2).sum(-1)[None, :] - 2.0 * cells @ pal.T
-        nearest = d.argmin(-1).astype(np.uint8).reshape(n, 1, n, 1, n, 1)
-        table = np.broadcast_to(nearest, (n, step, n, step, n, step)).reshape(-1).copy()
+        # squared distance of every cell centre (B, G, R order, as packed) to every palette colour,
+        # by broadcasting (a BLAS product with an inner dimension of 3 is slower than this)
+        d = (centre[:, None] - pal[None, :, 2])[:, None, None, :] ** 2
+        d = d + ((centre[:, None] - pal[None, :, 1]) ** 2)[None, :, None, :]
+        d = d + ((centre[:, None] - pal[None, :, 0]) ** 2)[None, None, :, :]
+        nearest = d.argmin(-1).astype(np.uint8)  # (n, n, n): cell -> palette index
+        table = nearest.repeat(step, 0).repeat(step, 1).repeat(step, 2).ravel()
         table[_pack(colours)] = np.arange(len(colours), dtype=np.uint8)
         return table
 
