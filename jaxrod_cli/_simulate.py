@@ -1,5 +1,5 @@
 """`jaxrod simulate SCENE`: simulate a scene (and its comparison rod), print the validity report
-and the metrics, write the arrays, an animation and a picture.
+and the metrics, write the arrays, an animation, a picture and an HTML viewer.
 
 Exit status: 0 success; 2 bad input; 3 an invalid result (non-finite, unresolved or ill-conditioned
 numerics) -- nothing is written unless `--allow-invalid`, which writes the outputs marked invalid
@@ -42,6 +42,11 @@ def register(sub) -> None:
     output_option(sim, "--mp4", group=movie, metavar="PATH", help="write an MP4 video")
     output_option(sim, "--png", metavar="PATH", help="write a picture of overlaid snapshots")
     scene_inputs(sim, scene="the scene", compare="the comparison scene (`--compare`)")
+    sim.add_argument(
+        "--html",
+        metavar="PATH",
+        help="write a self-contained HTML viewer (play, scrub, zoom, hover for s/theta/kappa)",
+    )
     sim.add_argument(
         "--compare",
         metavar="ROD",
@@ -134,6 +139,10 @@ def cmd_simulate(args) -> int:
             compare_toml=None if run.compare_spec is None else run.compare_spec.to_toml(),
         )
         print(f"wrote {path}")
+    if args.html:
+        from jaxrod.pipeline import write_html
+
+        print(f"wrote {write_html(args.html, run, fps=args.fps)}")
     movie = args.gif or args.mp4
     if movie or args.png:
         from jaxrod.render import render_animation, render_snapshots

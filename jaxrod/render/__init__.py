@@ -1,5 +1,6 @@
-"""Pictures of simulated rods (matplotlib, outside the numerical core): GIF/MP4 animations, a
-static PNG of overlaid snapshots, and natural modes and resonance curves (`render_modes`)."""
+"""Pictures of simulated rods (outside the numerical core): GIF/MP4 animations, a static PNG of
+overlaid snapshots, natural modes and resonance curves (`render_modes`), and self-contained HTML
+viewers (runs, fits, sweeps)."""
 
 from ._animate import FORMATS as FORMATS
 from ._animate import Frames as Frames
@@ -12,3 +13,12 @@ from ._modes import ResponseCurve as ResponseCurve
 from ._modes import mode_frames as mode_frames
 from ._modes import render_mode_animation as render_mode_animation
 from ._modes import render_modes as render_modes
+from ._html import HtmlPage as HtmlPage
+from ._html import decode_array as decode_array
+from ._html import encode_array as encode_array
+from ._html import run_html as run_html
+from ._html import sweep_html as sweep_html
+from ._html import validity_status as validity_status
+from ._html import validity_text as validity_text
+from ._html import write_run_html as write_run_html
+from ._html import write_sweep_html as write_sweep_html
