@@ -37,6 +37,12 @@ from ._time import Direct as Direct
 from ._validity import SimulationError as SimulationError
 from ._validity import Validity as Validity
 
+# Many scenes at once (issue 10)
+from ._batch import BatchResult as BatchResult
+from ._batch import ChunkedMap as ChunkedMap
+from ._batch import simulate_batch as simulate_batch
+from ._batch import stack_scenes as stack_scenes
+
 __version__ = "0.1.0"
 
 
