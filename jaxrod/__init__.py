@@ -40,6 +40,7 @@ from ._validity import Validity as Validity
 # Many scenes at once (issue 10)
 from ._batch import BatchResult as BatchResult
 from ._batch import ChunkedMap as ChunkedMap
+from ._batch import init_distributed as init_distributed
 from ._batch import simulate_batch as simulate_batch
 from ._batch import stack_scenes as stack_scenes
 

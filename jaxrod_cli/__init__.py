@@ -3,6 +3,7 @@
     jaxrod scenes                  the presets                        (`_scenes`)
     jaxrod show SCENE              a resolved scene as TOML           (`_scenes`)
     jaxrod simulate SCENE ...      simulate, report, write, render    (`_simulate`)
+    jaxrod sweep SCENE --axis ...  a grid of parameter values, Zarr   (`_sweep`)
     jaxrod fit TARGET.npz ...      fit a rod to an observed path      (`fitting.cli`)
 
 SCENE is a preset name (`jaxrod scenes`) or a path to a scene TOML file. Each command lives in its
@@ -18,13 +19,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import _scenes, _simulate
+from . import _scenes, _simulate, _sweep
 from ._common import EXIT_BAD_INPUT, fail
 
 __all__ = ["main", "COMMANDS"]
 
 # each module registers its subcommands (`register(sub)`) with `set_defaults(func=...)`
-COMMANDS = (_scenes, _simulate)
+COMMANDS = (_scenes, _simulate, _sweep)
 
 
 def parser() -> argparse.ArgumentParser:

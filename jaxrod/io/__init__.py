@@ -9,6 +9,10 @@ from ._expr import parse_expression as parse_expression
 from ._files import OutputPathError as OutputPathError
 from ._files import atomic_write_bytes as atomic_write_bytes
 from ._files import atomic_write_text as atomic_write_text
+from ._keys import KeyPathError as KeyPathError
+from ._keys import get_key as get_key
+from ._keys import parse_key as parse_key
+from ._keys import set_key as set_key
 from ._npz import read_npz as read_npz
 from ._npz import write_npz as write_npz
 from ._scenes import PRESET_DIR as PRESET_DIR
@@ -23,3 +27,14 @@ from ._scenes import read_scene as read_scene
 from ._scenes import scale_profile_spec as scale_profile_spec
 from ._scenes import scene_from_dict as scene_from_dict
 from ._scenes import scene_from_toml as scene_from_toml
+from ._sweep import Axis as Axis
+from ._sweep import CellBuilder as CellBuilder
+from ._sweep import StructuralKeyError as StructuralKeyError
+from ._sweep import SweepError as SweepError
+from ._sweep import SweepPlan as SweepPlan
+from ._sweep import parse_axis as parse_axis
+from ._sweep import parse_values as parse_values
+from ._sweep import sweep_from_spec as sweep_from_spec
+from ._sweep_run import SweepReport as SweepReport
+from ._sweep_run import run_sweep as run_sweep
+from ._sweep_store import SweepStore as SweepStore

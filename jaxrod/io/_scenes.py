@@ -38,6 +38,7 @@ from .._options import (
 )
 from .._profiles import PROFILE_FAMILIES, AbstractProfile, profile_fields
 from ._expr import ExpressionError, parse_expression
+from ._keys import KeyPathError, parse_key, set_key
 
 __all__ = [
     "SceneError",
@@ -66,6 +67,7 @@ _SECTIONS = {
     "solve": ("scheme", "amplitude", "points", "frames", "t_end", "base", "base_angle"),
     "compare": ("rod", "value", "notes"),
     "metrics": ("distance_until", "notes"),
+    "sweep": ("axes", "zip", "notes"),  # read by `jaxrod sweep` (jaxrod.io._sweep)
 }
 _MODE_KEYS = ("m", "gamma", "delta", "bvp", "bvp_sin")
 _SOLVE_DEFAULTS = {
@@ -433,14 +435,19 @@ class SceneSpec:
 
     def replace_keys(self, assignments) -> SceneSpec:
         """A copy with keys set from `"table.key=value"` strings (value in TOML syntax; a bare
-        word such as `zero` is taken as a string), validated again. Used by the CLI's `--set`."""
+        word such as `zero` is taken as a string), validated again. Used by the CLI's `--set`.
+        Deeper keys address list entries and family parameters: `drive.modes[0].gamma[2]=0.5`,
+        `rod.radius.rate=-1.2` (see `jaxrod.io.parse_key`)."""
         data = copy.deepcopy(self.data)
         for item in assignments:
             if "=" not in item:
                 raise SceneError(self.source, item, "an override must look like table.key=value")
             dotted, text = item.split("=", 1)
-            parts = dotted.strip().split(".")
-            if len(parts) != 2 or parts[0] not in _SECTIONS:
+            try:
+                parts = parse_key(dotted)
+            except KeyPathError as err:
+                raise SceneError(self.source, dotted.strip(), err.problem) from err
+            if len(parts) < 2 or parts[0] not in _SECTIONS:
                 raise SceneError(
                     self.source,
                     dotted.strip(),
@@ -450,7 +457,13 @@ class SceneSpec:
                 value = tomllib.loads(f"v = {text}")["v"]
             except tomllib.TOMLDecodeError:
                 value = text.strip()
-            data.setdefault(parts[0], {})[parts[1]] = value
+            if len(parts) == 2:
+                data.setdefault(parts[0], {})[parts[1]] = value
+            else:  # a deeper key: drive.modes[0].gamma[2], rod.radius.rate
+                try:
+                    set_key(data, dotted, value)
+                except KeyPathError as err:
+                    raise SceneError(self.source, dotted.strip(), err.problem) from err
         return scene_from_dict(data, f"{self.source} (with --set)")
 
     def comparison(self, kind: str | None = None, value=None) -> SceneSpec | None:
@@ -671,6 +684,11 @@ def scene_from_dict(data: dict, source: str = "<dict>") -> SceneSpec:
         if "notes" in compare:
             c["notes"] = ctx.string(compare["notes"], "compare.notes")
         out["compare"] = c
+
+    if "sweep" in data:  # validated by `jaxrod sweep`; kept out of the scene (and its TOML)
+        sweep = ctx.table(data["sweep"], "sweep")
+        ctx.keys(sweep, _SECTIONS["sweep"], "sweep")
+        out["sweep"] = copy.deepcopy(sweep)
 
     if "metrics" in data:
         metrics = ctx.table(data["metrics"], "metrics")

@@ -7,3 +7,4 @@ from ._animate import render_animation as render_animation
 from ._animate import render_snapshots as render_snapshots
 from ._draw import draw_rod as draw_rod
 from ._draw import tube_outline as tube_outline
+from ._sweep import render_sweep_maps as render_sweep_maps

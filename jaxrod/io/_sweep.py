@@ -1,0 +1,521 @@
+r"""What a sweep is: axes over scene keys, the cells they make, the store's chunks, and the
+scenes of a chunk of cells.
+
+- An axis is `KEY=SPEC`: `KEY` any numeric key of the scene in `--set`'s dotted form
+  (`rod.youngs_modulus`, `drive.modes[0].gamma[2]`, `rod.radius.rate`), `SPEC` a list
+  `v1,v2,...`, `lin:a:b:n` (n values evenly from a to b) or `log:a:b:n` (geometric from a to b).
+  Axes form a cartesian product, or are zipped (`zip=True`: equal lengths, one dimension `cell`).
+- Cells are numbered in C order. The store's chunks (and the units of work) are blocks of
+  consecutive cells: whole trailing axes times a slice of one axis, so each block is one Zarr
+  chunk of every variable and a contiguous range of cell numbers.
+- `CellBuilder` makes the batched `jaxrod.Scene` (and comparison scene) of any set of cells
+  without re-reading the scene file per cell: each axis's effect on the scene's array leaves is
+  found from a few validated builds (the key's value lands in some leaf entries, affinely); the
+  cells are then patched in. Where the effect is not affine (or two axes interact), every cell
+  is built from its own validated scene instead. Each axis value is validated by the scene
+  reader once; a value it rejects makes its cells invalid, with the reader's message.
+
+A key whose value changes the scene's structure (an integer such as `solve.points`, a string, a
+mode's `m`, `solve.t_end`: static fields that fix the compiled program) cannot vary within one
+vmapped batch: it is refused with `StructuralKeyError`, naming the key.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import itertools
+import math
+
+import jax
+import numpy as np
+
+from ._keys import KeyPathError, get_key, set_key
+from ._scenes import SceneError, SceneSpec, scene_from_dict
+
+__all__ = [
+    "Axis",
+    "SweepError",
+    "StructuralKeyError",
+    "SweepPlan",
+    "CellBuilder",
+    "parse_axis",
+    "parse_values",
+    "sweep_from_spec",
+]
+
+
+class SweepError(ValueError):
+    """A sweep that cannot run as asked (a bad axis, a bad `[sweep]` table, a bad store)."""
+
+
+class StructuralKeyError(SweepError):
+    """A swept key that changes the scene's structure, so its cells cannot share one vmap."""
+
+    def __init__(self, key: str, why: str):
+        self.key = key
+        super().__init__(
+            f"`{key}` cannot be swept in one batch: {why}. Cells that differ in a structural key "
+            "(an integer, a string, a mode's m, the solve settings) need separate sweeps; "
+            "numeric leaves of the scene (moduli, lengths, P, gamma/delta entries, family "
+            "parameters, base) can be swept."
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class Axis:
+    """One swept key and its values (floats)."""
+
+    key: str
+    values: tuple[float, ...]
+
+    def __len__(self):
+        return len(self.values)
+
+
+def parse_values(spec, key: str = "") -> tuple[float, ...]:
+    """`"1,2,3"`, `"lin:a:b:n"`, `"log:a:b:n"` (or a list of numbers) -> the values.
+
+    Example:
+        >>> parse_values("log:1:100:3")
+        (1.0, 10.0, 100.0)
+    """
+    where = f"axis `{key}`: " if key else ""
+    if isinstance(spec, (list, tuple)):
+        vals = []
+        for v in spec:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise SweepError(f"{where}values must be numbers, got {v!r}")
+            vals.append(float(v))
+    elif isinstance(spec, str):
+        text = spec.strip()
+        kind = text.split(":", 1)[0].lower()
+        if kind in ("lin", "log"):
+            parts = text.split(":")
+            if len(parts) != 4:
+                raise SweepError(f"{where}`{kind}:a:b:n` needs a, b and n, got {text!r}")
+            try:
+                a, b, n = float(parts[1]), float(parts[2]), int(parts[3])
+            except ValueError as err:
+                raise SweepError(
+                    f"{where}`{kind}:a:b:n` needs numbers a, b and an integer n, got {text!r}"
+                ) from err
+            if n < 1:
+                raise SweepError(f"{where}n must be >= 1, got {n}")
+            if kind == "log":
+                if not (a > 0 and b > 0):
+                    raise SweepError(f"{where}`log:a:b:n` needs a, b > 0, got {a!r}, {b!r}")
+                vals = list(np.geomspace(a, b, n))
+            else:
+                vals = list(np.linspace(a, b, n))
+        else:
+            try:
+                vals = [float(x) for x in text.split(",") if x.strip()]
+            except ValueError as err:
+                raise SweepError(
+                    f"{where}SPEC must be v1,v2,..., lin:a:b:n or log:a:b:n, got {text!r}"
+                ) from err
+    else:
+        raise SweepError(f"{where}SPEC must be a string or a list of numbers, got {spec!r}")
+    if not vals:
+        raise SweepError(f"{where}no values")
+    if not all(math.isfinite(v) for v in vals):
+        raise SweepError(f"{where}values must be finite, got {vals!r}")
+    return tuple(float(v) for v in vals)
+
+
+def parse_axis(text: str) -> Axis:
+    """`"KEY=SPEC"` -> an `Axis`.
+
+    Example:
+        >>> parse_axis("drive.P=lin:1:2:3")
+        Axis(key='drive.P', values=(1.0, 1.5, 2.0))
+    """
+    if not isinstance(text, str) or "=" not in text:
+        raise SweepError(
+            f"an axis must look like KEY=SPEC (e.g. drive.P=lin:0.5:2:16), got {text!r}"
+        )
+    key, spec = text.split("=", 1)
+    key = key.strip()
+    return Axis(key, parse_values(spec, key))
+
+
+def sweep_from_spec(spec: SceneSpec) -> tuple[list[Axis], bool]:
+    """The axes and the zip flag of a scene's `[sweep]` table (empty if it has none).
+
+    The table: `zip = false` and `[sweep.axes]` with `"KEY" = "SPEC"` or `"KEY" = [v1, ...]`
+    entries, in order.
+    """
+    table = spec.data.get("sweep")
+    if not table:
+        return [], False
+    axes_table = table.get("axes", {})
+    if not isinstance(axes_table, dict):
+        raise SweepError(f"{spec.source}: `sweep.axes` must be a table of KEY = SPEC entries")
+    zipped = table.get("zip", False)
+    if not isinstance(zipped, bool):
+        raise SweepError(f"{spec.source}: `sweep.zip` must be true or false, got {zipped!r}")
+    return [Axis(k, parse_values(v, k)) for k, v in axes_table.items()], zipped
+
+
+# --------------------------------------------------------------------------------------------------
+# Cells and blocks
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepPlan:
+    """The cells of a sweep and their blocks.
+
+    Attributes:
+        axes: the axes, in order.
+        zip: zipped axes (one dimension `cell`) instead of their cartesian product.
+        chunk: the most cells in one block.
+    """
+
+    axes: tuple[Axis, ...]
+    zip: bool = False
+    chunk: int = 256
+
+    def __post_init__(self):
+        if not self.axes:
+            raise SweepError("a sweep needs at least one axis (--axis KEY=SPEC or [sweep.axes])")
+        keys = [a.key for a in self.axes]
+        if len(set(keys)) != len(keys):
+            raise SweepError(f"an axis key appears twice: {keys!r}")
+        if self.zip and len({len(a) for a in self.axes}) != 1:
+            lengths = {a.key: len(a) for a in self.axes}
+            raise SweepError(f"zipped axes must have equal lengths, got {lengths}")
+        if isinstance(self.chunk, bool) or not isinstance(self.chunk, int) or self.chunk < 1:
+            raise SweepError(f"`chunk` must be a positive integer, got {self.chunk!r}")
+
+    @property
+    def dims(self) -> tuple[str, ...]:
+        return ("cell",) if self.zip else tuple(a.key for a in self.axes)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return (len(self.axes[0]),) if self.zip else tuple(len(a) for a in self.axes)
+
+    @property
+    def n_cells(self) -> int:
+        return int(np.prod(self.shape))
+
+    def values(self, cells) -> dict[str, np.ndarray]:
+        """Each key's value at the cells (flat C-order indices)."""
+        cells = np.asarray(cells, dtype=int)
+        if self.zip:
+            return {a.key: np.asarray(a.values)[cells] for a in self.axes}
+        index = np.unravel_index(cells, self.shape)
+        return {a.key: np.asarray(a.values)[i] for a, i in zip(self.axes, index, strict=True)}
+
+    # -- blocks: (1, ..., 1, c, n_{k+1}, ..., n_d)
+    @property
+    def block_axis(self) -> int:
+        shape = self.shape
+        for k in range(len(shape)):
+            if int(np.prod(shape[k + 1 :])) <= self.chunk:
+                return k
+        return len(shape) - 1
+
+    @property
+    def block_shape(self) -> tuple[int, ...]:
+        shape, k = self.shape, self.block_axis
+        trailing = int(np.prod(shape[k + 1 :]))
+        c = max(1, min(shape[k], self.chunk // trailing))
+        return (1,) * k + (c,) + tuple(shape[k + 1 :])
+
+    @property
+    def n_blocks(self) -> int:
+        return int(
+            np.prod([math.ceil(n / c) for n, c in zip(self.shape, self.block_shape, strict=True)])
+        )
+
+    def block_slices(self, j: int) -> tuple[slice, ...]:
+        """Block `j`'s slices of the store's cell dimensions."""
+        counts = [math.ceil(n / c) for n, c in zip(self.shape, self.block_shape, strict=True)]
+        idx = np.unravel_index(int(j), counts)
+        return tuple(
+            slice(int(i) * c, min(int(i) * c + c, n))
+            for i, c, n in zip(idx, self.block_shape, self.shape, strict=True)
+        )
+
+    def block_cells(self, j: int) -> np.ndarray:
+        """The flat cell numbers of block `j` (consecutive)."""
+        sl = self.block_slices(j)
+        grids = np.meshgrid(*[np.arange(s.start, s.stop) for s in sl], indexing="ij")
+        return np.ravel_multi_index([g.ravel() for g in grids], self.shape)
+
+    def probe_cells(self, limit: int = 8) -> list[int]:
+        """Cells probed for the quadrature panels: the corners of the grid (at most `limit`) and
+        the centre."""
+        shape = self.shape
+        corners = itertools.product(*[sorted({0, n - 1}) for n in shape])
+        cells = [int(np.ravel_multi_index(c, shape)) for c in itertools.islice(corners, limit)]
+        cells.append(int(np.ravel_multi_index([n // 2 for n in shape], shape)))
+        return sorted(set(cells))
+
+    def describe(self) -> list[dict]:
+        return [{"key": a.key, "values": list(a.values)} for a in self.axes]
+
+
+def process_blocks(n_blocks: int, process: int, processes: int, done) -> list[int]:
+    """The unfinished blocks process `process` of `processes` computes and writes: every block
+    `j` with `j % processes == process` that is not `done`."""
+    return [j for j in range(n_blocks) if j % processes == process and not bool(done[j])]
+
+
+# --------------------------------------------------------------------------------------------------
+# The scenes of a set of cells
+# --------------------------------------------------------------------------------------------------
+
+
+def _leaves(scene):
+    # the name is static (in the tree structure) and a comparison rod's names its constant
+    scene = dataclasses.replace(scene, name="")
+    leaves, treedef = jax.tree_util.tree_flatten(scene)
+    return [np.asarray(x, dtype=float) for x in leaves], treedef
+
+
+def _with_values(spec: SceneSpec, assignments: dict) -> SceneSpec:
+    data = copy.deepcopy(spec.data)
+    for key, value in assignments.items():
+        set_key(data, key, float(value))
+    return scene_from_dict(data, spec.source)
+
+
+class _Patch:
+    """The leaves of a scene as an affine function of each axis value, or None (build per cell)."""
+
+    def __init__(self, reference, maps):
+        self.reference = reference  # list of leaf arrays at the reference cell
+        self.maps = maps  # key -> list of (leaf index, mask, a, b)
+
+    def leaves(self, values: dict[str, np.ndarray]):
+        n = len(next(iter(values.values())))
+        out = [np.broadcast_to(x, (n, *x.shape)).copy() for x in self.reference]
+        for key, entries in self.maps.items():
+            v = np.asarray(values[key], dtype=float)
+            for li, mask, a, b in entries:
+                vv = v.reshape((n,) + (1,) * mask.ndim)
+                out[li] = np.where(mask, a + b * vv, out[li])
+        return out
+
+
+class CellBuilder:
+    """The batched scenes (and comparison scenes) of any cells of a sweep.
+
+    Args:
+        spec: the base scene (its `[solve]` settings apply to every cell).
+        plan: the `SweepPlan`.
+        compare: the comparison rod (as `SceneSpec.comparison`: a kind, a scene, or None for the
+            scene's own `[compare]`; `"none"`: no comparison); compare_value: its constant.
+
+    Raises:
+        StructuralKeyError: a key changes the scene's structure.
+        SweepError / SceneError: a key that does not exist or is not numeric.
+    """
+
+    def __init__(self, spec: SceneSpec, plan: SweepPlan, compare=None, compare_value=None):
+        self.spec = spec
+        self.plan = plan
+        self.compare = compare
+        self.compare_value = compare_value
+        self.has_compare = compare != "none" and (
+            compare is not None or spec.data.get("compare") is not None
+        )
+        for axis in plan.axes:
+            try:
+                current = get_key(spec.data, axis.key)
+            except KeyPathError as err:
+                raise SweepError(f"{spec.source}: {err}") from err
+            if isinstance(current, bool) or not isinstance(current, (int, float)):
+                if isinstance(current, str):
+                    why = f"its value is a string ({current!r}), not a number"
+                else:
+                    why = f"its value is {type(current).__name__} {current!r}, not a number"
+                raise StructuralKeyError(axis.key, why)
+            if isinstance(current, int) and axis.key.startswith("solve."):
+                raise StructuralKeyError(axis.key, "an integer setting fixes the array shapes")
+        # each axis value, validated once (others at the reference values)
+        self.invalid: dict[str, dict[float, str]] = {a.key: {} for a in plan.axes}
+        self.reference_values: dict[str, float] = {}
+        for axis in plan.axes:
+            for v in dict.fromkeys(axis.values):
+                try:
+                    _with_values(spec, {axis.key: v})
+                except (SceneError, KeyPathError, ValueError) as err:
+                    self.invalid[axis.key][v] = str(err)
+            good = [v for v in axis.values if v not in self.invalid[axis.key]]
+            if not good:
+                reason = next(iter(self.invalid[axis.key].values()))
+                raise SweepError(f"no value of axis `{axis.key}` makes a valid scene: {reason}")
+            self.reference_values[axis.key] = good[0]
+        self.reference_spec = _with_values(spec, self.reference_values)
+        self.reference = self.reference_spec.build()
+        self.reference_compare = self._compare_spec(self.reference_spec)
+        ref_leaves, self.treedef = _leaves(self.reference)
+        cmp_leaves, self.compare_treedef = (None, None)
+        if self.reference_compare is not None:
+            cmp_leaves, self.compare_treedef = _leaves(self.reference_compare.build())
+        maps, cmp_maps = {}, {}
+        for axis in plan.axes:
+            maps[axis.key], cmp_maps[axis.key] = self._axis_maps(axis, ref_leaves, cmp_leaves)
+        self.patch = None if None in maps.values() else _Patch(ref_leaves, maps)
+        self.compare_patch = None
+        if cmp_leaves is not None and None not in cmp_maps.values():
+            self.compare_patch = _Patch(cmp_leaves, cmp_maps)
+        self._verify_patches()
+
+    def _compare_spec(self, spec):
+        if not self.has_compare:
+            return None
+        return spec.comparison(self.compare, self.compare_value)
+
+    def _axis_maps(self, axis, ref_leaves, cmp_leaves):
+        """(scene maps, comparison maps) of one axis: [(leaf, mask, a, b)] or None (not affine)."""
+        good = [v for v in dict.fromkeys(axis.values) if v not in self.invalid[axis.key]]
+        probes = list(good[:1]) + list(good[-1:]) + list(good[len(good) // 2 : len(good) // 2 + 1])
+        probes = list(dict.fromkeys(probes))
+        if len(probes) == 1:  # one value: every cell has the reference's
+            return [], ([] if cmp_leaves is not None else None)
+        if len(probes) == 2:  # a third point, to check that the effect is affine
+            probes.append(0.5 * (probes[0] + probes[1]))
+        scenes, comps = [], []
+        for v in probes:
+            try:
+                sp = _with_values(self.reference_spec, {axis.key: v})
+            except (SceneError, ValueError):
+                return None, None
+            sc = sp.build()
+            leaves, treedef = _leaves(sc)
+            if treedef != self.treedef:
+                from .._batch import _difference
+
+                why = _difference(self.reference, sc, "") or "the scene's structure changes"
+                raise StructuralKeyError(axis.key, why)
+            scenes.append(leaves)
+            if cmp_leaves is not None:
+                c = self._compare_spec(sp)
+                cl, ctd = _leaves(c.build())
+                comps.append(cl if ctd == self.compare_treedef else None)
+        maps = _affine(probes, scenes, ref_leaves)
+        cmaps = None
+        if cmp_leaves is not None and all(c is not None for c in comps):
+            cmaps = _affine(probes, comps, cmp_leaves)
+        return maps, cmaps
+
+    def _verify_patches(self):
+        """Patched scenes equal built ones at the probe cells (else: build every cell)."""
+        cells = self.plan.probe_cells()
+        values = self.plan.values(cells)
+        for i in range(len(cells)):
+            one = {k: v[i] for k, v in values.items()}
+            if self.cell_error(one):
+                continue
+            sp = _with_values(self.spec, one)
+            if self.patch is not None and not _close(
+                self.patch.leaves({k: v[i : i + 1] for k, v in values.items()}),
+                _leaves(sp.build())[0],
+            ):
+                self.patch = None
+            if self.compare_patch is not None and not _close(
+                self.compare_patch.leaves({k: v[i : i + 1] for k, v in values.items()}),
+                _leaves(self._compare_spec(sp).build())[0],
+            ):
+                self.compare_patch = None
+
+    def cell_error(self, values: dict) -> str | None:
+        """The scene reader's reason a cell is invalid (a rejected axis value), else None."""
+        for key, v in values.items():
+            msg = self.invalid[key].get(float(v))
+            if msg is not None:
+                return msg
+        return None
+
+    def scenes(self, cells):
+        """`(scenes, compare_scenes, errors)` for flat cell numbers `cells`: two batched
+        `jaxrod.Scene`s (the second None without a comparison) and, per cell, the reason it is
+        invalid or None. An invalid cell's scene is the reference scene (computed, not used)."""
+        values = self.plan.values(cells)
+        n = len(cells)
+        errors = [self.cell_error({k: v[i] for k, v in values.items()}) for i in range(n)]
+        if self.patch is None or (self.has_compare and self.compare_patch is None):
+            # build every cell from its own validated scene (joint checks included)
+            rows, crows = [], []
+            for i in range(n):
+                sc = cmp = None
+                if errors[i] is None:
+                    try:
+                        sp = _with_values(self.spec, {k: v[i] for k, v in values.items()})
+                        sc = _leaves(sp.build())[0]
+                        if self.has_compare:
+                            cmp = _leaves(self._compare_spec(sp).build())[0]
+                    except (SceneError, KeyPathError, ValueError) as err:
+                        errors[i] = str(err)
+                rows.append(sc)
+                crows.append(cmp)
+        bad = np.array([e is not None for e in errors])
+        safe = {k: np.where(bad, self.reference_values[k], v) for k, v in values.items()}
+        ref_leaves = _leaves(self.reference)[0]
+        if self.patch is not None:
+            leaves = self.patch.leaves(safe)
+        else:
+            leaves = _stack([r if r is not None else ref_leaves for r in rows])
+        scene = self._unflatten(self.treedef, leaves)
+        comp = None
+        if self.has_compare:
+            if self.compare_patch is not None:
+                cleaves = self.compare_patch.leaves(safe)
+            else:
+                ref_c = _leaves(self.reference_compare.build())[0]
+                cleaves = _stack([r if r is not None else ref_c for r in crows])
+            comp = self._unflatten(self.compare_treedef, cleaves)
+        return scene, comp, errors
+
+    @staticmethod
+    def _unflatten(treedef, leaves):
+        import jax.numpy as jnp
+
+        return jax.tree_util.tree_unflatten(treedef, [jnp.asarray(x) for x in leaves])
+
+    def cell_spec(self, values: dict) -> SceneSpec:
+        """The validated scene of one cell (for direct runs and checks)."""
+        return _with_values(self.spec, values)
+
+
+def _stack(rows):
+    return [np.stack(col) for col in zip(*rows, strict=True)]
+
+
+def _affine(probes, leaves_at, ref_leaves):
+    """[(leaf index, mask, a, b)] with leaf = a + b v on the entries that change, or None."""
+    out = []
+    v = np.asarray(probes, dtype=float)
+    for li, ref in enumerate(ref_leaves):
+        stack = np.stack([lv[li] for lv in leaves_at])  # (P, ...)
+        mask = np.any(stack != stack[:1], axis=0) | np.any(stack != ref[None], axis=0)
+        if not mask.any():
+            continue
+        vv = v.reshape((-1,) + (1,) * ref.ndim)
+        if np.all(stack[:, mask] == vv.reshape(-1, 1)):  # the value itself (exactly)
+            out.append((li, mask, np.zeros_like(ref), np.ones_like(ref)))
+            continue
+        b = (stack[1] - stack[0]) / (v[1] - v[0])
+        a = stack[0] - b * v[0]
+        pred = a[None] + b[None] * vv
+        scale = np.maximum(np.max(np.abs(stack), axis=0), 1e-300)
+        if not np.all(np.abs(pred - stack)[:, mask] <= 1e-12 * scale[mask]):
+            return None
+        out.append((li, mask, np.where(mask, a, 0.0), np.where(mask, b, 0.0)))
+    return out
+
+
+def _close(a_leaves, b_leaves) -> bool:
+    for a, b in zip(a_leaves, b_leaves, strict=True):
+        a = np.asarray(a)[0]
+        if a.shape != b.shape:
+            return False
+        if not np.all(np.abs(a - b) <= 1e-12 * np.maximum(np.abs(b), 1e-300)):
+            return False
+    return True

@@ -1,0 +1,217 @@
+"""`jaxrod sweep SCENE --axis KEY=SPEC ... --out DIR.zarr`: a scene over a grid of parameter values,
+every cell's validity and metrics in a Zarr store (open it with `xarray.open_zarr`).
+
+    jaxrod sweep SCENE --axis KEY=SPEC [--axis KEY=SPEC ...] [--zip] [--points N] [--frames T]
+                 [--t-end X] [--scheme S] [--set KEY=VALUE] [--tips] [--plot FILE.png]
+                 [--chunk N] [--max-chunks N] [--force] --out DIR.zarr
+                 [--coordinator HOST:PORT --num-processes N --process-id I | --distributed]
+
+KEY is any numeric scene key in `--set`'s dotted form (`rod.youngs_modulus`, `drive.P`,
+`drive.modes[0].gamma[2]`, `rod.radius.rate`); SPEC is `v1,v2,...`, `lin:a:b:n` or `log:a:b:n`.
+Without `--axis`, the scene's `[sweep]` table gives the axes. Rerunning the same command resumes an
+interrupted sweep; a store of another sweep is refused unless `--force`.
+
+Exit status: 0 complete; 2 bad input (a structural or unknown key, a bad SPEC, a store of another
+sweep); 4 stopped by `--max-chunks` (rerun to go on); 130 interrupted (finished blocks are kept).
+Invalid cells are data (marked `valid = false` with their `reason`), not an error.
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+
+from ._common import EXIT_BAD_INPUT, compare_value, fail, load_spec, solve_options
+
+EXIT_INCOMPLETE = 4
+
+
+def register(sub) -> None:
+    """Add the `sweep` command to the subparsers `sub`."""
+    p = sub.add_parser("sweep", help="a scene over a grid of parameter values, into a Zarr store")
+    p.add_argument("scene", help="preset name or scene TOML path")
+    p.add_argument(
+        "--axis",
+        action="append",
+        default=[],
+        metavar="KEY=SPEC",
+        help="a swept key and its values: v1,v2,..., lin:a:b:n or log:a:b:n (repeatable; "
+        "default: the scene's [sweep] table)",
+    )
+    p.add_argument(
+        "--zip",
+        action="store_true",
+        help="zip the axes (equal lengths) instead of their cartesian product",
+    )
+    solve_options(p)
+    p.add_argument("--out", required=True, metavar="DIR.zarr", help="the Zarr store")
+    p.add_argument("--tips", action="store_true", help="also store every cell's tip path")
+    p.add_argument("--plot", metavar="FILE.png", help="heat maps over the first two axes")
+    p.add_argument("--compare", metavar="ROD", help="comparison rod (as for simulate; 'none')")
+    p.add_argument("--compare-value", metavar="V", help="the comparison constant")
+    p.add_argument("--kappa-limit", type=float, default=20.0, help="curvature limit (default 20)")
+    p.add_argument(
+        "--chunk",
+        type=int,
+        default=256,
+        metavar="N",
+        help="cells per block: per compiled call and per Zarr chunk (default 256)",
+    )
+    p.add_argument("--max-chunks", type=int, metavar="N", help="compute at most N blocks now")
+    p.add_argument("--force", action="store_true", help="replace a store of another sweep")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    distributed_options(p)
+    p.set_defaults(func=cmd_sweep)
+
+
+def distributed_options(p) -> None:
+    """`--coordinator`, `--num-processes`, `--process-id`, `--distributed`."""
+    g = p.add_argument_group(
+        "several machines (jax.distributed; or JAXROD_COORDINATOR, JAXROD_NUM_PROCESSES, "
+        "JAXROD_PROCESS_ID)"
+    )
+    g.add_argument("--coordinator", metavar="HOST:PORT", help="address of process 0")
+    g.add_argument("--num-processes", type=int, metavar="N", help="number of processes")
+    g.add_argument("--process-id", type=int, metavar="I", help="this process's id, 0..N-1")
+    g.add_argument(
+        "--distributed",
+        action="store_true",
+        help="let jax.distributed.initialize() detect the cluster (SLURM, MPI, ...)",
+    )
+
+
+def init_distributed(args) -> None:
+    import jaxrod
+
+    jaxrod.init_distributed(
+        args.coordinator, args.num_processes, args.process_id, auto=args.distributed
+    )
+
+
+def cmd_sweep(args) -> int:
+    import jax
+
+    from jaxrod.io import (
+        StructuralKeyError,
+        SweepError,
+        SweepPlan,
+        parse_axis,
+        run_sweep,
+        sweep_from_spec,
+    )
+
+    try:
+        init_distributed(args)
+        spec = load_spec(args)
+        table_axes, table_zip = sweep_from_spec(spec)
+        axes = [parse_axis(a) for a in args.axis] if args.axis else table_axes
+        plan = SweepPlan(
+            tuple(axes), zip=args.zip or (table_zip and not args.axis), chunk=args.chunk
+        )
+        if args.max_chunks is not None and args.max_chunks < 0:
+            raise SweepError(f"`--max-chunks` must be >= 0, got {args.max_chunks}")
+    except (SweepError, ValueError) as err:
+        return fail(str(err), EXIT_BAD_INPUT)
+    command = "jaxrod " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else ""
+    lead = jax.process_index() == 0
+    try:
+        report = run_sweep(
+            spec,
+            plan,
+            args.out,
+            tips=args.tips,
+            compare=args.compare,
+            compare_value=compare_value(args.compare_value),
+            kappa_limit=args.kappa_limit,
+            command=command,
+            force=args.force,
+            max_chunks=args.max_chunks,
+            progress=False if args.no_progress else None,
+        )
+    except StructuralKeyError as err:
+        return fail(str(err), EXIT_BAD_INPUT)
+    except SweepError as err:
+        return fail(str(err), EXIT_BAD_INPUT)
+    except KeyboardInterrupt:
+        print(
+            f"jaxrod sweep: interrupted; finished blocks are kept in {args.out} (rerun the same "
+            "command to go on)",
+            file=sys.stderr,
+        )
+        return 130
+    if lead:
+        print(
+            f"sweep: {report.cells} cells ({' x '.join(map(str, plan.shape))}) in "
+            f"{report.blocks} block(s); this run computed {report.computed}, skipped "
+            f"{report.skipped} finished; {report.valid} valid, {report.invalid} invalid, "
+            f"{report.rerun} re-run with refined panels; {report.seconds:.1f} s"
+        )
+        print(f"wrote {args.out}  (xarray.open_zarr({args.out!r}))")
+    if not report.complete:
+        if lead:
+            print("incomplete: rerun the same command to compute the remaining blocks")
+        return EXIT_INCOMPLETE
+    if args.plot and lead:
+        path = plot_store(args.out, args.plot)
+        print(f"wrote {path}")
+    return 0
+
+
+def plot_store(store_path: str, png: str) -> str:
+    """Heat maps of a finished sweep store over its first two dimensions (others at index 0)."""
+    import json
+
+    import numpy as np
+    import zarr
+
+    from jaxrod.render import render_sweep_maps
+
+    g = zarr.open_group(store_path, mode="r")
+    attrs = dict(g.attrs)
+    axes = attrs["axes"]
+    if isinstance(axes, str):
+        axes = json.loads(axes)
+    zipped = bool(attrs.get("zip"))
+    valid = np.asarray(g["valid"][...])
+    names = ["max_abs_theta", "max_abs_kappa", "tip_distance"]
+    names += ["deviation"] if "deviation" in g else []
+    variables = {}
+    for name in names:
+        variables[name] = np.asarray(g[name][...], dtype=float)
+    variables["whipping"] = (np.asarray(g["motion"][...]) == "whipping").astype(float)
+    variables["self_intersecting"] = np.asarray(g["self_intersecting"][...], dtype=float)
+    note = ""
+    if zipped:
+        x = np.asarray(axes[0]["values"])
+        xlabel, ylabel, y = axes[0]["key"] + " (zipped axes)", "", np.zeros(1)
+        variables = {k: v[None, :] for k, v in variables.items()}
+        valid = valid[None, :]
+    else:
+        index = (slice(None),) * min(2, valid.ndim) + (0,) * max(0, valid.ndim - 2)
+        if valid.ndim > 2:
+            note = " (" + ", ".join(f"{a['key']} = {a['values'][0]:g}" for a in axes[2:]) + ")"
+        valid = valid[index]
+        variables = {k: v[index] for k, v in variables.items()}
+        if valid.ndim == 1:
+            x, y = np.asarray(axes[0]["values"]), np.zeros(1)
+            xlabel, ylabel = axes[0]["key"], ""
+            variables = {k: v[None, :] for k, v in variables.items()}
+            valid = valid[None, :]
+        else:  # rows: the first axis, columns: the second
+            y, x = np.asarray(axes[0]["values"]), np.asarray(axes[1]["values"])
+            ylabel, xlabel = axes[0]["key"], axes[1]["key"]
+    for k in ("tip_distance", "deviation"):
+        if k in variables:
+            variables[k] = np.where(valid, variables[k], np.nan)
+    title = attrs.get("scene_toml", "").split("\n")[1:2]
+    title = (title[0].replace("name = ", "").strip('"') if title else "sweep") + note
+    return render_sweep_maps(
+        png,
+        x,
+        y,
+        variables,
+        ~valid,
+        xlabel=xlabel,
+        ylabel=ylabel,
+        title=f"{title}: hatched cells are invalid",
+    )
