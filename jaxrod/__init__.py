@@ -2,6 +2,13 @@
 structure varies along their length."""
 
 from ._basis import theta_basis as theta_basis
+
+# Many scenes at once (issue 10)
+from ._batch import BatchResult as BatchResult
+from ._batch import ChunkedMap as ChunkedMap
+from ._batch import init_distributed as init_distributed
+from ._batch import simulate_batch as simulate_batch
+from ._batch import stack_scenes as stack_scenes
 from ._continuous import Continuous as Continuous
 from ._options import AMPLITUDES as AMPLITUDES
 from ._options import KAPPA_LIMIT as KAPPA_LIMIT
@@ -36,13 +43,6 @@ from ._time import AbstractTimeEvaluation as AbstractTimeEvaluation
 from ._time import Direct as Direct
 from ._validity import SimulationError as SimulationError
 from ._validity import Validity as Validity
-
-# Many scenes at once (issue 10)
-from ._batch import BatchResult as BatchResult
-from ._batch import ChunkedMap as ChunkedMap
-from ._batch import init_distributed as init_distributed
-from ._batch import simulate_batch as simulate_batch
-from ._batch import stack_scenes as stack_scenes
 
 __version__ = "0.1.0"
 
