@@ -1,5 +1,7 @@
 """fitting: recover a rod's R(s), gamma/delta and more from an observed path (`jaxrod fit`)."""
 
+from ._batch import BatchEntry as BatchEntry
+from ._batch import fit_batch as fit_batch
 from ._fit import FitError as FitError
 from ._fit import FitResult as FitResult
 from ._fit import fit as fit

@@ -145,6 +145,65 @@ def _all_finite(tree) -> jax.Array:
     return jnp.all(jnp.stack(leaves)) if leaves else jnp.asarray(True)
 
 
+def optax_init(opt, value_and_grad, params, inner) -> Carry:
+    """The carry of an optax phase at `params` (`value_and_grad` of the objective)."""
+    (value, inner), grad = value_and_grad(params, inner)
+    zero = jnp.asarray(0, jnp.int32)
+    carry = Carry(
+        params=params,
+        inner=inner,
+        opt_state=opt.init(params),
+        loss=value,
+        grad=grad,
+        scale=jnp.asarray(1.0, value.dtype),
+        rejects=zero,
+        total_rejects=zero,
+        steps=zero,
+    )
+    return _strong(carry)
+
+
+def optax_step(opt, objective, value_and_grad, carry: Carry) -> Carry:
+    """One NaN-safe optax step (pure): propose with `opt`, evaluate, accept only if finite.
+
+    `objective(params, inner) -> (loss, inner)`; `value_and_grad` its `jax.value_and_grad` with
+    `has_aux`. A rejected step shrinks the next proposal by 4, an accepted one lets it grow back.
+    The one implementation `Stepper.step` and the vmapped batch fit (`fitting.fit_batch`) share.
+    """
+
+    def value_fn(p):
+        return objective(p, carry.inner)[0]
+
+    updates, new_state = opt.update(
+        carry.grad,
+        carry.opt_state,
+        carry.params,
+        value=carry.loss,
+        grad=carry.grad,
+        value_fn=value_fn,
+    )
+    updates = jax.tree_util.tree_map(lambda u: carry.scale * u, updates)
+    cand = optax.apply_updates(carry.params, updates)
+    (value, inner), grad = value_and_grad(cand, carry.inner)
+    ok = jnp.isfinite(value) & _all_finite(grad) & _all_finite(cand) & _all_finite(inner)
+
+    def pick(a, b):
+        return jax.tree_util.tree_map(lambda x, y: jnp.where(ok, x, y), a, b)
+
+    new = Carry(
+        params=pick(cand, carry.params),
+        inner=pick(inner, carry.inner),
+        opt_state=pick(new_state, carry.opt_state),
+        loss=jnp.where(ok, value, carry.loss),
+        grad=pick(grad, carry.grad),
+        scale=jnp.where(ok, jnp.minimum(1.0, 2.0 * carry.scale), 0.25 * carry.scale),
+        rejects=jnp.where(ok, 0, carry.rejects + 1),
+        total_rejects=carry.total_rejects + jnp.where(ok, 0, 1),
+        steps=carry.steps + 1,
+    )
+    return _strong(new)
+
+
 class Stepper:
     """The `init` and jitted `step` of one optimiser on one problem.
 
@@ -168,55 +227,12 @@ class Stepper:
         self.value_and_grad = vg
 
         def init(params, inner):
-            (value, inner), grad = vg(params, inner)
-            zero = jnp.asarray(0, jnp.int32)
-            carry = Carry(
-                params=params,
-                inner=inner,
-                opt_state=opt.init(params),
-                loss=value,
-                grad=grad,
-                scale=jnp.asarray(1.0, value.dtype),
-                rejects=zero,
-                total_rejects=zero,
-                steps=zero,
-            )
-            return _strong(carry)
+            return optax_init(opt, vg, params, inner)
 
         @eqx.filter_jit
         @eqx.debug.assert_max_traces(max_traces=1)
         def step(carry: Carry) -> Carry:
-            def value_fn(p):
-                return objective(p, carry.inner)[0]
-
-            updates, new_state = opt.update(
-                carry.grad,
-                carry.opt_state,
-                carry.params,
-                value=carry.loss,
-                grad=carry.grad,
-                value_fn=value_fn,
-            )
-            updates = jax.tree_util.tree_map(lambda u: carry.scale * u, updates)
-            cand = optax.apply_updates(carry.params, updates)
-            (value, inner), grad = vg_raw(cand, carry.inner)
-            ok = jnp.isfinite(value) & _all_finite(grad) & _all_finite(cand) & _all_finite(inner)
-
-            def pick(a, b):
-                return jax.tree_util.tree_map(lambda x, y: jnp.where(ok, x, y), a, b)
-
-            new = Carry(
-                params=pick(cand, carry.params),
-                inner=pick(inner, carry.inner),
-                opt_state=pick(new_state, carry.opt_state),
-                loss=jnp.where(ok, value, carry.loss),
-                grad=pick(grad, carry.grad),
-                scale=jnp.where(ok, jnp.minimum(1.0, 2.0 * carry.scale), 0.25 * carry.scale),
-                rejects=jnp.where(ok, 0, carry.rejects + 1),
-                total_rejects=carry.total_rejects + jnp.where(ok, 0, 1),
-                steps=carry.steps + 1,
-            )
-            return _strong(new)
+            return optax_step(opt, objective, vg_raw, carry)
 
         self.init = init
         self.step = step
@@ -245,6 +261,41 @@ class LMCarry(eqx.Module):
     steps: jax.Array
 
 
+def polish_init(params, inner, damping, loss) -> LMCarry:
+    """The carry of the Gauss–Newton polish at `params` + `inner` (with its `loss`)."""
+    zero = jnp.asarray(0, jnp.int32)
+    carry = LMCarry(
+        params={**params, **inner},
+        inner={},
+        lam=jnp.asarray(damping, jnp.result_type(float)),
+        loss=loss,
+        rejects=zero,
+        total_rejects=zero,
+        steps=zero,
+    )
+    return _strong(carry)
+
+
+def polish_step(problem: Problem, carry: LMCarry) -> LMCarry:
+    """One Levenberg–Marquardt step on every fitted parameter (pure; `lm_step`)."""
+    x, unravel = ravel_pytree(carry.params)
+
+    def res_fn(xv):
+        return problem.residuals(unravel(xv), adjoint=diffrax.ForwardMode())
+
+    x, lam, loss, _, ok = lm_step(res_fn, x, carry.lam, carry.loss)
+    new = LMCarry(
+        params=unravel(x),
+        inner={},
+        lam=lam,
+        loss=loss,
+        rejects=jnp.where(ok, 0, carry.rejects + 1),
+        total_rejects=carry.total_rejects + jnp.where(ok, 0, 1),
+        steps=carry.steps + 1,
+    )
+    return _strong(new)
+
+
 class GaussNewtonPolish:
     r"""Levenberg–Marquardt on all fitted parameters at once: the last phase.
 
@@ -261,37 +312,12 @@ class GaussNewtonPolish:
         loss_jit = eqx.filter_jit(problem.loss)
 
         def init(params, inner):
-            full = {**params, **inner}
-            carry = LMCarry(
-                params=full,
-                inner={},
-                lam=jnp.asarray(damping),
-                loss=loss_jit(full),
-                rejects=jnp.asarray(0, jnp.int32),
-                total_rejects=jnp.asarray(0, jnp.int32),
-                steps=jnp.asarray(0, jnp.int32),
-            )
-            return _strong(carry)
+            return polish_init(params, inner, damping, loss_jit({**params, **inner}))
 
         @eqx.filter_jit
         @eqx.debug.assert_max_traces(max_traces=1)
         def step(carry: LMCarry) -> LMCarry:
-            x, unravel = ravel_pytree(carry.params)
-
-            def res_fn(xv):
-                return problem.residuals(unravel(xv), adjoint=diffrax.ForwardMode())
-
-            x, lam, loss, _, ok = lm_step(res_fn, x, carry.lam, carry.loss)
-            new = LMCarry(
-                params=unravel(x),
-                inner={},
-                lam=lam,
-                loss=loss,
-                rejects=jnp.where(ok, 0, carry.rejects + 1),
-                total_rejects=carry.total_rejects + jnp.where(ok, 0, 1),
-                steps=carry.steps + 1,
-            )
-            return _strong(new)
+            return polish_step(problem, carry)
 
         self.init = init
         self.step = step

@@ -262,9 +262,11 @@ class Problem(eqx.Module):
     fixed_gamma: jax.Array  # (M, 4) nondim gamma' when not fitted
     fixed_delta: jax.Array
     family_fixed: Any  # radius family: the base profile (fields not fitted) or None
-    length: float = eqx.field(static=True)
-    period: float = eqx.field(static=True)
-    P0: float = eqx.field(static=True)  # nondim P' of the start (P' = P0 exp(p_P))
+    # Python floats for one fit (static under `eqx.filter_jit`); arrays (one entry per target)
+    # when problems are stacked for a vmapped batch fit (`fitting.fit_batch`)
+    length: float
+    period: float
+    P0: float  # nondim P' of the start (P' = P0 exp(p_P))
     modes: tuple[float, ...] = eqx.field(static=True)
     fit: tuple[str, ...] = eqx.field(static=True)
     radius_family: str = eqx.field(static=True)

@@ -8,6 +8,10 @@
                [--max-points N] [--seed N] [--out DIR] [--restart] [--max-steps N]
                [--no-plots] [--no-progress]
 
+Several targets (`jaxrod fit A.npz B.npz ... --out DIR`, a folder, or a quoted glob) are fitted
+as a batch (`fitting.fit_batch`): `DIR/<target stem>/` gets each target's outputs, `DIR/summary.csv`
+and `DIR/summary.zarr` one row per target; exit 1 if any target failed.
+
 Writes into DIR (default `<target folder>/<target stem>_fit/`, never over the target): `fit.toml`
 (the fitted scene in the data's units; `jaxrod simulate DIR/fit.toml` runs it), `report.json` (loss,
 RMS error, fitted values with standard errors, singular values, what the data cannot determine),
@@ -41,7 +45,12 @@ def parser() -> argparse.ArgumentParser:
         "scale) to an observed path in a target .npz (t, tip; optionally s, centerline, length, "
         "period, weights, base).",
     )
-    p.add_argument("target", help="target .npz")
+    p.add_argument(
+        "target",
+        nargs="+",
+        help="target .npz; several, a folder or a glob fit a batch into --out DIR (one folder per "
+        "target, summary.csv)",
+    )
     p.add_argument(
         "--scene", metavar="BASE", help="base scene (preset or TOML): what is not fitted"
     )
@@ -124,8 +133,13 @@ def main(argv=None) -> int:
         print(f"jaxrod fit: error: {msg}", file=sys.stderr)
         return code
 
+    from ._batch import is_batch, main_batch
+
+    batch = is_batch(args.target)
+    if not batch:
+        args.target = args.target[0]
     try:
-        target = load_target(args.target)
+        target = None if batch else load_target(args.target)
         modes = None
         if args.modes:
             try:
@@ -152,6 +166,8 @@ def main(argv=None) -> int:
         )
         base_spec = read_scene(args.scene) if args.scene else None
         base_scene = base_spec.build() if base_spec is not None else None
+        if batch:
+            return main_batch(args, config, base_spec, base_scene)
         out_dir = _io.check_out_dir(args.out or _io.default_out_dir(args.target), args.target)
     except (TargetError, FitConfigError, SceneError, _io.OutputPathError, ValueError) as err:
         return fail(str(err), EXIT_BAD_INPUT)

@@ -1,0 +1,617 @@
+r"""Batch fits: many targets, each fitted as `fitting.fit` would, as one vmapped optimisation per
+group of same-shaped problems.
+
+A *member* is one start of one target. The members of a group (targets whose problems have the
+same structure and array shapes: the same options and sampling) are stacked into one `Problem`
+batch (its arrays, `length`, `period` and `P0` with a leading axis) and carried through the same
+phases as a single fit (Adam, L-BFGS, Gauss–Newton polish) by one compiled, vmapped step per
+phase (`optax_step`, `polish_step`), sharded over the devices. Early stopping is per member: the
+host keeps each member's patience and rejection counts and masks the members that have stopped,
+so they keep their values while the others go on; a phase ends when every member has stopped or
+at its step limit. A group runs at the largest quadrature panel count its targets need.
+
+Progress is checkpointed per group (`DIR/.batch/<group>.npz`) and every finished target writes
+`DIR/<stem>/batch.json`; rerunning the same batch skips finished targets and resumes a group where
+it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import glob
+import hashlib
+import io
+import json
+import math
+import os
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxrod
+
+from . import _initial, _problem
+from ._fit import FitResult, _arrays_to_tree, _perturbed_start, _tree_to_arrays
+from ._io import atomic_write_bytes, atomic_write_text
+from ._optimisers import (
+    default_adam,
+    default_lbfgs,
+    make_objective,
+    optax_init,
+    optax_step,
+    polish_init,
+    polish_step,
+)
+from ._problem import FitConfig
+from ._target import load_target
+
+__all__ = ["BatchEntry", "expand_targets", "fit_batch", "write_summary"]
+
+SUMMARY_COLUMNS = ("path", "stem", "status", "reason", "rms_fraction_of_L", "loss", "seconds")
+
+
+@dataclasses.dataclass
+class BatchEntry:
+    """One target of a batch: where it is, what happened, and (when fitted) its numbers.
+
+    Attributes:
+        path, stem: the target file and its output folder's name (`DIR/<stem>/`).
+        status: `"ok"` or `"failed"`; reason: why it failed (empty when ok).
+        row: the summary row (RMS as a fraction of L, the fitted parameters, standard errors).
+        result: the `FitResult` (None when failed, or finished by an earlier run).
+    """
+
+    path: str
+    stem: str
+    status: str = "pending"
+    reason: str = ""
+    row: dict = dataclasses.field(default_factory=dict)
+    result: FitResult | None = None
+
+
+def expand_targets(items) -> list[str]:
+    """Target paths from files, folders (their `*.npz`) and glob patterns, in order, once each."""
+    out = []
+    for item in items:
+        item = os.fspath(item)
+        if os.path.isdir(item):
+            found = sorted(glob.glob(os.path.join(item, "*.npz")))
+        elif any(c in item for c in "*?["):
+            found = sorted(glob.glob(item))
+        else:
+            found = [item]
+        if not found:
+            raise FileNotFoundError(f"`{item}` matches no target .npz")
+        out += found
+    return list(dict.fromkeys(os.path.abspath(p) for p in out))
+
+
+def _stems(paths) -> list[str]:
+    stems = [os.path.splitext(os.path.basename(p))[0] for p in paths]
+    dup = {s for s in stems if stems.count(s) > 1}
+    return [
+        f"{os.path.basename(os.path.dirname(p))}_{s}" if s in dup else s
+        for p, s in zip(paths, stems, strict=True)
+    ]
+
+
+def _digest(*parts) -> str:
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _as_arrays(problem):
+    """A problem whose `length`, `period`, `P0` are arrays (so problems stack and trace)."""
+    return dataclasses.replace(
+        problem,
+        length=jnp.asarray(problem.length, float),
+        period=jnp.asarray(problem.period, float),
+        P0=jnp.asarray(problem.P0, float),
+    )
+
+
+def _as_floats(problem):
+    return dataclasses.replace(
+        problem, length=float(problem.length), period=float(problem.period), P0=float(problem.P0)
+    )
+
+
+def _group_key(problem, params0) -> str:
+    p = _as_arrays(dataclasses.replace(problem, quad_panels=0))
+    shapes = [(np.shape(x), np.asarray(x).dtype.str) for x in jax.tree_util.tree_leaves(p)]
+    pshapes = {k: np.shape(v) for k, v in params0.items()}
+    return _digest(str(jax.tree_util.tree_structure(p)), shapes, pshapes)
+
+
+def _stack(trees):
+    return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *trees)
+
+
+def _phases(config: FitConfig):
+    out = [("adam", default_adam(config.adam_lr), config.adam_steps, config.patience, 30)]
+    out.append(("lbfgs", default_lbfgs(), config.lbfgs_steps, config.patience, 30))
+    if config.polish_steps > 0:
+        out.append(("gauss-newton", None, config.polish_steps, 3, 6))
+    return out
+
+
+class _GroupFns:
+    """The vmapped, jitted init/step of each phase, for problems of one structure."""
+
+    def __init__(self, config: FitConfig, sharding):
+        import optax
+
+        self.sharding = sharding
+        self.phases = []
+        for name, opt, n, patience, rejects in _phases(config):
+            if opt is None:
+
+                def init(problem, params, inner):
+                    return polish_init(params, inner, 1e-3, problem.loss({**params, **inner}))
+
+                def step(problem, carry):
+                    return polish_step(problem, carry)
+
+            else:
+                opt = optax.with_extra_args_support(opt)
+
+                def fns(opt=opt):
+                    def objective_of(problem):
+                        return make_objective(problem, config.method, config.inner_steps)
+
+                    def init(problem, params, inner):
+                        vg = jax.value_and_grad(objective_of(problem), has_aux=True)
+                        return optax_init(opt, vg, params, inner)
+
+                    def step(problem, carry):
+                        obj = objective_of(problem)
+                        return optax_step(opt, obj, jax.value_and_grad(obj, has_aux=True), carry)
+
+                    return init, step
+
+                init, step = fns()
+
+            def masked(problem, carry, active, step=step):
+                new = step(problem, carry)
+                return jax.tree.map(lambda a, b: jnp.where(active, a, b), new, carry)
+
+            self.phases.append(
+                (
+                    name,
+                    eqx.filter_jit(eqx.filter_vmap(init)),
+                    eqx.filter_jit(eqx.filter_vmap(masked)),
+                    n,
+                    patience,
+                    rejects,
+                )
+            )
+        self.loss = eqx.filter_jit(eqx.filter_vmap(lambda p, x: p.loss(x)))
+
+    def put(self, tree):
+        if self.sharding is None:
+            return tree
+        return jax.tree.map(
+            lambda x: jax.device_put(x, self.sharding) if eqx.is_array(x) else x, tree
+        )
+
+
+def _sharding(n_members: int, devices):
+    devices = list(jax.local_devices() if devices is None else devices)
+    if len(devices) <= 1 or n_members % len(devices):
+        return None  # members not divisible over the devices: one device (no padding of fits)
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    return NamedSharding(Mesh(np.array(devices), ("batch",)), PartitionSpec("batch"))
+
+
+def _run_group(members, config, checkpoint, fns, progress, max_steps):
+    """Optimise the stacked members of one group; returns (params list, losses, histories, info).
+
+    `members`: list of (problem, params) (one per start of each target)."""
+    problems = fns.put(_stack([_as_arrays(p) for p, _ in members]))
+    current = _stack([p for _, p in members])
+    n = len(members)
+    state = {"phase": 0, "step": 0, "histories": [[] for _ in range(n)], "failed": [""] * n}
+    carry = saved = None
+    if checkpoint is not None and os.path.exists(checkpoint):
+        with np.load(checkpoint, allow_pickle=False) as z:
+            saved = {k: z[k] for k in z.files}
+        state = json.loads(str(saved["meta"]))["state"]
+        current = _arrays_to_tree(current, saved, "cur_")
+    steps_now = 0
+    stopped = False
+
+    def save(extra=None):
+        if checkpoint is None:
+            return
+        arrays = _tree_to_arrays(current, "cur_")
+        if extra is not None:
+            arrays.update(_tree_to_arrays(extra, "carry_"))
+        buf = io.BytesIO()
+        np.savez(buf, meta=np.asarray(json.dumps({"state": state})), **arrays)
+        atomic_write_bytes(checkpoint, buf.getvalue())
+
+    timings = {}
+    while state["phase"] < len(fns.phases) and not stopped:
+        name, vinit, vstep, n_max, patience, max_rejects = fns.phases[state["phase"]]
+        t0 = time.perf_counter()
+        split = [members[0][0].split({k: v for k, v in current.items()}, config.method)]
+        outer, inner = split[0]
+        carry = vinit(problems, outer, inner)
+        if saved is not None and "carry_0" in saved:
+            carry = _arrays_to_tree(carry, saved, "carry_")
+        saved = None
+        carry = fns.put(carry)
+        loss = np.asarray(carry.loss)
+        best = state.get("best") or [None] * n
+        since = state.get("since") or [0] * n
+        active = np.array([not f for f in state["failed"]])
+        if state["step"] == 0:
+            for i in np.flatnonzero(active & ~np.isfinite(loss)):
+                state["failed"][i] = (
+                    f"the loss at start is not finite ({loss[i]}); check the base scene or the "
+                    "target's units"
+                )
+            active &= np.isfinite(loss)
+        active &= np.array(state.get("active") or [True] * n, bool)
+        while state["step"] < n_max and active.any():
+            if max_steps is not None and steps_now >= max_steps:
+                stopped = True
+                break
+            carry = vstep(problems, carry, jnp.asarray(active))
+            loss = np.asarray(carry.loss)
+            rejects = np.asarray(carry.rejects)
+            state["step"] += 1
+            steps_now += 1
+            for i in np.flatnonzero(active):
+                state["histories"][i].append((name, float(loss[i])))
+                if best[i] is None or loss[i] < best[i] * (1 - config.rtol):
+                    best[i], since[i] = float(loss[i]), 0
+                else:
+                    since[i] += 1
+                if since[i] >= patience or rejects[i] >= max_rejects or loss[i] <= 1e-28:
+                    active[i] = False
+            if progress is not None:
+                progress(name, state["step"], n_max, int(active.sum()), loss)
+            state.update(best=best, since=since, active=[bool(a) for a in active])
+            if state["step"] % 25 == 0:
+                save(carry)
+        timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
+        if stopped:
+            break
+        current = {**carry.params, **carry.inner}
+        state.update(phase=state["phase"] + 1, step=0, best=None, since=None, active=None)
+        save()
+    if stopped:
+        save(carry)
+        return None
+    losses = np.asarray(fns.loss(problems, current))
+    params = [jax.tree.map(lambda x, i=i: np.asarray(x)[i], current) for i in range(n)]
+    return params, losses, state["histories"], state["failed"], timings
+
+
+def fit_batch(
+    targets,
+    out_dir,
+    config: FitConfig | None = None,
+    *,
+    base_scene=None,
+    base_spec=None,
+    restart: bool = False,
+    pictures: bool = True,
+    progress: bool | None = None,
+    max_steps: int | None = None,
+    devices=None,
+) -> list[BatchEntry]:
+    """Fit every target (vmapped per group of same-shaped problems); write each target's outputs
+    and `DIR/summary.csv` and `DIR/summary.zarr`.
+
+    Args:
+        targets: target paths, folders or glob patterns (`expand_targets`).
+        out_dir: `DIR`: each target's `fit.toml`, `report.json`, plots in `DIR/<stem>/`.
+        config: the `FitConfig` every target uses.
+        base_scene, base_spec: what is not fitted (as for `fitting.fit` and its report).
+        restart: ignore finished targets and checkpoints of an earlier run.
+        pictures: write the PNGs.
+        progress: a tqdm bar per group (None: on a terminal).
+        max_steps: stop each group after this many steps in this call (resume later).
+        devices: devices to shard the members over (default this process's).
+
+    Returns:
+        One `BatchEntry` per target, in order (`status` `"pending"` for a group stopped by
+        `max_steps`).
+    """
+    from tqdm.auto import tqdm
+
+    from . import _report
+
+    config = FitConfig() if config is None else config
+    paths = expand_targets(targets)
+    entries = [BatchEntry(p, s) for p, s in zip(paths, _stems(paths), strict=True)]
+    os.makedirs(out_dir, exist_ok=True)
+    base_digest = None
+    if base_scene is not None:
+        base_digest = _digest(
+            [np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(base_scene)],
+            str(jax.tree_util.tree_structure(base_scene)),
+        )
+    groups: dict[str, list] = {}
+    for e in entries:
+        folder = os.path.join(out_dir, e.stem)
+        try:
+            target = load_target(e.path)
+        except (ValueError, OSError) as err:
+            e.status, e.reason = "failed", f"malformed target: {err}"
+            continue
+        fingerprint = _digest(target.digest, config.as_dict(), base_digest, jaxrod.__version__)
+        done = os.path.join(folder, "batch.json")
+        if not restart and os.path.exists(done):
+            with open(done, encoding="utf-8") as fh:
+                prev = json.load(fh)
+            if prev.get("fingerprint") == fingerprint:
+                e.status, e.reason, e.row = prev["status"], prev["reason"], prev["row"]
+                continue
+        try:
+            problem, params0, info = _initial.build_problem(target, config, base_scene)
+        except (ValueError, RuntimeError) as err:
+            e.status, e.reason = "failed", f"cannot set up the fit: {err}"
+            _finish(e, folder, fingerprint)
+            continue
+        key = _group_key(problem, params0)
+        groups.setdefault(key, []).append((e, target, problem, params0, info, fingerprint))
+    for key, items in groups.items():
+        t0 = time.perf_counter()
+        panels = max(int(p.quad_panels) for _, _, p, _, _, _ in items)
+        members, owners = [], []
+        for idx, (e, target, problem, params0, info, _) in enumerate(items):
+            problem = dataclasses.replace(problem, quad_panels=panels)
+            items[idx] = (e, target, problem, params0, info, items[idx][5])
+            for k in range(config.starts):
+                p = (
+                    dict(params0)
+                    if k == 0
+                    else _perturbed_start(problem, params0, target, k, config.seed)
+                )
+                members.append((problem, {kk: jnp.asarray(v) for kk, v in p.items()}))
+                owners.append(idx)
+        fns = _GroupFns(config, _sharding(len(members), devices))
+        ckpt = os.path.join(out_dir, ".batch", f"{key[:16]}.npz")
+        if restart and os.path.exists(ckpt):
+            os.remove(ckpt)
+        os.makedirs(os.path.dirname(ckpt), exist_ok=True)
+        total = sum(n for _, _, n, _, _ in _phases(config))
+        bar = tqdm(
+            total=total,
+            desc=f"fit batch ({len(items)} targets)",
+            unit="step",
+            leave=False,
+            disable=(not progress) if progress is not None else None,
+        )
+
+        def tick(name, step, n_max, active, loss, bar=bar):
+            bar.update(1)
+            bar.set_postfix(phase=name, active=active)
+
+        out = _run_group(members, config, ckpt, fns, tick, max_steps)
+        bar.close()
+        if out is None:
+            continue  # stopped by max_steps: the entries stay pending
+        params, losses, histories, failed, timings = out
+        seconds = time.perf_counter() - t0
+        for idx, (e, target, problem, params0, info, fingerprint) in enumerate(items):
+            mine = [m for m, o in enumerate(owners) if o == idx]
+            ok = [m for m in mine if not failed[m] and np.isfinite(losses[m])]
+            folder = os.path.join(out_dir, e.stem)
+            if not ok:
+                e.status = "failed"
+                e.reason = failed[mine[0]] or "the loss is not finite at the end of every start"
+                _finish(e, folder, fingerprint)
+                continue
+            best = min(ok, key=lambda m: losses[m])
+            res = _result(
+                problem,
+                params[best],
+                losses[best],
+                params,
+                losses,
+                histories,
+                mine,
+                info,
+                seconds / len(items),
+                target,
+                config,
+                timings,
+            )
+            res.info["best_start"] = mine.index(best)
+            try:
+                _report.write_outputs(res, folder, base_spec=base_spec, pictures=pictures)
+            except Exception as err:  # noqa: BLE001 - one target's report must not stop the rest
+                e.status, e.reason = "failed", f"writing the outputs failed: {err!r}"
+                _finish(e, folder, fingerprint)
+                continue
+            e.status, e.result = "ok", res
+            e.row = _row(res, folder)
+            _finish(e, folder, fingerprint)
+        if ckpt is not None and os.path.exists(ckpt):
+            os.remove(ckpt)
+    write_summary(entries, out_dir)
+    return entries
+
+
+def _result(
+    problem,
+    best_params,
+    best_loss,
+    params,
+    losses,
+    histories,
+    mine,
+    info,
+    seconds,
+    target,
+    config,
+    timings,
+):
+    problem = _as_floats(problem)
+    best_params = {k: jnp.asarray(v) for k, v in best_params.items()}
+    starts = [
+        {
+            "loss": float(losses[m]),
+            "history": [tuple(h) for h in histories[m]],
+            "params": {k: jnp.asarray(v) for k, v in params[m].items()},
+        }
+        for m in mine
+    ]
+    info = dict(info)
+    info["timings_s"] = timings
+    info["batch"] = "vmapped with the other targets of its group"
+    return FitResult(
+        problem=problem,
+        params=best_params,
+        loss=float(best_loss),
+        rms=problem.length * math.sqrt(max(float(best_loss), 0.0)),
+        starts=starts,
+        info=info,
+        seconds=seconds,
+        complete=True,
+        target=target,
+        config=config,
+        traces={},
+    )
+
+
+def _row(res: FitResult, folder: str) -> dict:
+    with open(os.path.join(folder, "report.json"), encoding="utf-8") as fh:
+        report = json.load(fh)
+    names = report["identifiability"]["parameter_names"]
+    se = report["identifiability"]["standard_errors_natural_units"]
+    # the order of the report's names: the fitted keys sorted (as `ravel_pytree` orders them)
+    values = _problem.flatten(res.params, sorted(k for k in _problem.FIT_NAMES if k in res.params))
+    row = {
+        "rms_fraction_of_L": report["rms"]["fraction_of_L"],
+        "loss": res.loss,
+        "seconds": res.seconds,
+    }
+    for name, v in zip(names, values, strict=False):
+        row[name] = float(v)
+        row[f"se({name})"] = se.get(name)
+    return row
+
+
+def _finish(e: BatchEntry, folder: str, fingerprint: str) -> None:
+    os.makedirs(folder, exist_ok=True)
+    atomic_write_text(
+        os.path.join(folder, "batch.json"),
+        json.dumps(
+            {
+                "fingerprint": fingerprint,
+                "status": e.status,
+                "reason": e.reason,
+                "row": e.row,
+                "path": e.path,
+            },
+            indent=1,
+            default=float,
+        ),
+    )
+
+
+def write_summary(entries, out_dir) -> None:
+    """`DIR/summary.csv` (one row per target) and the same as `DIR/summary.zarr` (dimension
+    `target`; `xarray.open_zarr` opens it)."""
+    import csv
+
+    import zarr
+
+    extra = list(dict.fromkeys(k for e in entries for k in e.row if k not in SUMMARY_COLUMNS))
+    columns = list(SUMMARY_COLUMNS) + extra
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=columns)
+    w.writeheader()
+    for e in entries:
+        w.writerow(
+            {
+                "path": e.path,
+                "stem": e.stem,
+                "status": e.status,
+                "reason": e.reason,
+                **{k: e.row.get(k) for k in columns[4:]},
+            }
+        )
+    atomic_write_text(os.path.join(out_dir, "summary.csv"), buf.getvalue())
+    path = os.path.join(out_dir, "summary.zarr")
+    g = zarr.open_group(path, mode="w", zarr_format=2)
+    n = len(entries)
+
+    def put(name, values, dtype):
+        arr = g.create_array(
+            name,
+            shape=(n,),
+            chunks=(max(n, 1),),
+            dtype=dtype,
+            fill_value=np.nan if dtype == "f8" else None,
+            attributes={"_ARRAY_DIMENSIONS": ["target"]},
+        )
+        arr[...] = np.asarray(values, dtype=object if dtype is str else dtype)
+
+    put("target", np.arange(n), "i8")
+    for name in ("path", "stem", "status", "reason"):
+        put(name, [getattr(e, name) for e in entries], str)
+    for name in columns[4:]:
+        vals = [e.row.get(name) for e in entries]
+        put(name, [np.nan if v is None else float(v) for v in vals], "f8")
+    zarr.consolidate_metadata(path)
+
+
+def is_batch(items) -> bool:
+    """Whether `jaxrod fit` arguments ask for a batch: several, a folder, or a glob pattern."""
+    return len(items) > 1 or any(os.path.isdir(i) or any(c in i for c in "*?[") for i in items)
+
+
+def main_batch(args, config, base_spec, base_scene) -> int:
+    """`jaxrod fit A.npz B.npz ... --out DIR` (called by `fitting.cli.main`). Exit status: 0 every
+    target fitted; 1 some failed (see summary.csv); 2 bad input; 4 stopped by `--max-steps`."""
+    import sys
+
+    if not args.out:
+        print("jaxrod fit: error: a batch of targets needs `--out DIR`", file=sys.stderr)
+        return 2
+    try:
+        expand_targets(args.target)
+    except FileNotFoundError as err:
+        print(f"jaxrod fit: error: {err}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    try:
+        entries = fit_batch(
+            args.target,
+            args.out,
+            config,
+            base_scene=base_scene,
+            base_spec=base_spec,
+            restart=args.restart,
+            pictures=not args.no_plots,
+            progress=False if args.no_progress else None,
+            max_steps=args.max_steps,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"jaxrod fit: interrupted; progress saved in {args.out} (run again to resume)",
+            file=sys.stderr,
+        )
+        return 130
+    counts = {s: sum(e.status == s for e in entries) for s in ("ok", "failed", "pending")}
+    for e in entries:
+        rms = e.row.get("rms_fraction_of_L")
+        tail = f"RMS {rms:.3%} of L" if rms is not None else e.reason
+        print(f"  {e.status:7s} {e.stem}: {tail}")
+    print(
+        f"fit batch: {len(entries)} targets, {counts['ok']} ok, {counts['failed']} failed"
+        + (f", {counts['pending']} pending" if counts["pending"] else "")
+        + f", {time.perf_counter() - t0:.1f} s; wrote {args.out}/summary.csv, summary.zarr"
+    )
+    if counts["pending"]:
+        return 4
+    return 1 if counts["failed"] else 0
