@@ -1,0 +1,91 @@
+"""`jaxrod fit A.npz B.npz ... --out DIR`: a batch of synthetic targets made by `simulate` (the demo
+rod with its radius scaled by 0.85 and 1.15) is fitted as one vmapped optimisation; each recovers
+its own radius (the true log R at the knots within 4 of the fit's standard errors: the noise is
+Gaussian, so a correct fit and error estimate fail this with probability ~1e-4 per value); a
+malformed target is reported in the summary and the others are fitted; rerunning the same command
+skips the finished targets.
+"""
+
+import csv
+import json
+import os
+
+import numpy as np
+
+from fitting import demo
+from fitting._synthetic import synthetic_target
+from jaxrod_cli import main as cli
+
+SCALES = (0.85, 1.15)
+
+
+def _rows(out):
+    with open(out / "summary.csv", newline="") as fh:
+        return {r["stem"]: r for r in csv.DictReader(fh)}
+
+
+def test_batch_fit_recovers_each_target_and_reports_a_broken_one(tmp_path, capsys):
+    import jaxrod
+
+    s = np.linspace(0.0, demo.DEMO_LENGTH, 15)
+    t = np.linspace(0.0, demo.DEMO_PERIOD, 10, endpoint=False)
+    truths = {}
+    for i, k in enumerate(SCALES):
+        logr = np.asarray(demo.DEMO_LOG_RADIUS) + np.log(k)
+        scene = demo.demo_scene(radius=jaxrod.LogSpline(logr, demo.DEMO_LENGTH))
+        target = synthetic_target(scene, s, t, noise=demo.DEMO_NOISE, seed=i, period=1.5)
+        np.savez(tmp_path / f"cell{i}.npz", **target)
+        truths[f"cell{i}"] = logr
+    np.savez(tmp_path / "broken.npz", t=np.arange(4.0))  # no tip path
+    out = tmp_path / "fits"
+    args = [
+        "fit",
+        str(tmp_path / "*.npz"),
+        "--out",
+        str(out),
+        "--fit",
+        "radius,gamma,delta",
+        "--knots",
+        "3",
+        "--starts",
+        "1",
+        "--adam-steps",
+        "0",
+        "--lbfgs-steps",
+        "30",
+        "--polish-steps",
+        "15",
+        "--no-plots",
+        "--no-progress",
+    ]
+    assert cli(args) == 1  # one target failed
+    rows = _rows(out)
+    assert set(rows) == {"broken", "cell0", "cell1"}
+    assert rows["broken"]["status"] == "failed" and "`tip` is missing" in rows["broken"]["reason"]
+    for stem, logr in truths.items():
+        row = rows[stem]
+        assert row["status"] == "ok", row["reason"]
+        assert float(row["rms_fraction_of_L"]) < 3 * demo.DEMO_NOISE / demo.DEMO_LENGTH
+        for j, true in enumerate(logr):
+            name = f"log_radius[s={demo.DEMO_LENGTH * j / 2:.4g}]"
+            got, se = float(row[name]), float(row[f"se({name})"])
+            assert abs(got - true) <= 4 * se, (stem, name, got, true, se)
+        assert (out / stem / "fit.toml").exists()
+        report = json.loads((out / stem / "report.json").read_text())
+        assert report["target"]["path"].endswith(f"{stem}.npz")
+    # the two scalings really differ in the fits (a shared result would pass the above only if
+    # the standard errors were huge)
+    assert (
+        abs(float(rows["cell0"]["log_radius[s=2]"]) - float(rows["cell1"]["log_radius[s=2]"])) > 0.2
+    )
+    import xarray as xr
+
+    ds = xr.open_zarr(out / "summary.zarr")
+    assert list(ds.status.values) == [rows[k]["status"] for k in ("broken", "cell0", "cell1")]
+    capsys.readouterr()
+    # rerun: the finished targets are not fitted again (their summary rows are kept)
+    mtime = os.path.getmtime(out / "cell0" / "report.json")
+    assert cli(args) == 1
+    assert os.path.getmtime(out / "cell0" / "report.json") == mtime
+    again = _rows(out)
+    assert again["cell1"]["log_radius[s=0]"] == rows["cell1"]["log_radius[s=0]"]
