@@ -28,6 +28,7 @@ from ._bench import RESULTS, ROOT
 
 SCENE = "fig5.4"
 SOLVE = ["--points", "60", "--frames", "32", "--scheme", "prefix"]
+MEMORY_SOLVE = ["--points", "20", "--frames", "8", "--scheme", "prefix"]  # the chunk bound, cheaply
 
 LOOP = r"""
 import sys, json, time
@@ -41,7 +42,8 @@ spec = read_scene("fig5.4").replace_solve(points=60, frames=32, scheme="prefix")
 out = []
 for E in np.geomspace(1e3, 1e5, n_e):
     for P in np.linspace(0.8, 1.6, n_p):
-        run = run_scene(spec.replace_keys([f"rod.youngs_modulus={float(E)!r}", f"drive.P={float(P)!r}"]))
+        keys = [f"rod.youngs_modulus={float(E)!r}", f"drive.P={float(P)!r}"]
+        run = run_scene(spec.replace_keys(keys))
         m = run.metrics
         out.append((run.ok, m["tip_distance"], m["motion"]["kind"], m["deviation"]["fraction"]))
 print(len(out))
@@ -63,14 +65,14 @@ def _rss(cmd):
     return time.perf_counter() - t0, int(proc.stdout.strip().splitlines()[-1]) / 1024
 
 
-def _sweep_cmd(n_e, n_p, out, chunk=256):
+def _sweep_cmd(n_e, n_p, out, chunk=256, solve=SOLVE):
     return [
         sys.executable,
         "-m",
         "jaxrod_cli",
         "sweep",
         SCENE,
-        *SOLVE,
+        *solve,
         "--axis",
         f"rod.youngs_modulus=log:1e3:1e5:{n_e}",
         "--axis",
@@ -101,7 +103,7 @@ def bench_memory(tmp, small=(32, 32), big=(128, 128)):
     rows = []
     for n_e, n_p in (small, big):
         out = os.path.join(tmp, f"m{n_e}x{n_p}.zarr")
-        wall, rss = _rss(_sweep_cmd(n_e, n_p, out))
+        wall, rss = _rss(_sweep_cmd(n_e, n_p, out, solve=MEMORY_SOLVE))
         rows.append({"cells": n_e * n_p, "wall_s": wall, "peak_rss_mib": rss})
     return {
         "what": "memory",

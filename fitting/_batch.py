@@ -31,8 +31,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import jaxrod
-
 from . import _initial, _problem
 from ._fit import FitResult, _arrays_to_tree, _perturbed_start, _tree_to_arrays
 from ._io import atomic_write_bytes, atomic_write_text
@@ -345,7 +343,7 @@ def fit_batch(
         except (ValueError, OSError) as err:
             e.status, e.reason = "failed", f"malformed target: {err}"
             continue
-        fingerprint = _digest(target.digest, config.as_dict(), base_digest, jaxrod.__version__)
+        fingerprint = _digest(target.digest, config.as_dict(), base_digest)
         done = os.path.join(folder, "batch.json")
         if not restart and os.path.exists(done):
             with open(done, encoding="utf-8") as fh:

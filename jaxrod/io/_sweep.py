@@ -18,6 +18,9 @@ scenes of a chunk of cells.
 A key whose value changes the scene's structure (an integer such as `solve.points`, a string, a
 mode's `m`, `solve.t_end`: static fields that fix the compiled program) cannot vary within one
 vmapped batch: it is refused with `StructuralKeyError`, naming the key.
+
+Why this module is long: the axis grammar, the block layout and the scene patching (with its
+checks against validated builds) are one concept, the definition of a sweep's cells.
 """
 
 from __future__ import annotations

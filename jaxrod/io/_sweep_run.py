@@ -30,6 +30,9 @@ Processes (`jax.distributed`): the store's blocks are numbered in C order of the
 `p` of `P` computes and writes the blocks `j` with `j % P == p`. Each step every process computes
 one of its blocks (all together, one SPMD program over the mesh of every device); process 0
 creates the store before the others open it.
+
+Why this module is long: the per-cell function, the rule (panels, squarings), the host-side
+refinement and the block loop with its resume and process logic must agree with one another.
 """
 
 from __future__ import annotations
