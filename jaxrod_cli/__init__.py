@@ -5,6 +5,7 @@
     jaxrod simulate SCENE ...      simulate, report, write, render    (`_simulate`)
     jaxrod modes SCENE ...         natural frequencies, mode shapes   (`_modes`)
     jaxrod view RUN.npz --html F   a saved run as an HTML viewer      (`_view`)
+    jaxrod sweep SCENE --axis ...  a grid of parameter values, Zarr   (`_sweep`)
     jaxrod fit TARGET.npz ...      fit a rod to an observed path      (`fitting.cli`)
 
 SCENE is a preset name (`jaxrod scenes`) or a path to a scene TOML file. Each command lives in its
@@ -24,13 +25,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import _modes, _scenes, _simulate, _view
+from . import _modes, _scenes, _simulate, _sweep, _view
 from ._common import EXIT_BAD_INPUT, check_paths, fail
 
 __all__ = ["main", "COMMANDS"]
 
 # each module registers its subcommands (`register(sub)`) with `set_defaults(func=...)`
-COMMANDS = (_scenes, _simulate, _modes, _view)
+COMMANDS = (_scenes, _simulate, _sweep, _modes, _view)
 
 
 def parser() -> argparse.ArgumentParser:

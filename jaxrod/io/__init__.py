@@ -16,6 +16,10 @@ from ._files import file_mode as file_mode
 from ._files import same_file as same_file
 from ._interval import Positivity as Positivity
 from ._interval import prove_positive as prove_positive
+from ._keys import KeyPathError as KeyPathError
+from ._keys import get_key as get_key
+from ._keys import parse_key as parse_key
+from ._keys import set_key as set_key
 from ._npz import read_npz as read_npz
 from ._npz import write_npz as write_npz
 from ._options import argv_problem as argv_problem
@@ -37,3 +41,14 @@ from ._scenes import scale_profile_spec as scale_profile_spec
 from ._scenes import scene_file as scene_file
 from ._scenes import scene_from_dict as scene_from_dict
 from ._scenes import scene_from_toml as scene_from_toml
+from ._sweep import Axis as Axis
+from ._sweep import CellBuilder as CellBuilder
+from ._sweep import StructuralKeyError as StructuralKeyError
+from ._sweep import SweepError as SweepError
+from ._sweep import SweepPlan as SweepPlan
+from ._sweep import parse_axis as parse_axis
+from ._sweep import parse_values as parse_values
+from ._sweep import sweep_from_spec as sweep_from_spec
+from ._sweep_run import SweepReport as SweepReport
+from ._sweep_run import run_sweep as run_sweep
+from ._sweep_store import SweepStore as SweepStore

@@ -8,11 +8,6 @@ from ._animate import render_animation as render_animation
 from ._animate import render_snapshots as render_snapshots
 from ._draw import draw_rod as draw_rod
 from ._draw import tube_outline as tube_outline
-from ._modes import ModeShapes as ModeShapes
-from ._modes import ResponseCurve as ResponseCurve
-from ._modes import mode_frames as mode_frames
-from ._modes import render_mode_animation as render_mode_animation
-from ._modes import render_modes as render_modes
 from ._html import HtmlPage as HtmlPage
 from ._html import decode_array as decode_array
 from ._html import encode_array as encode_array
@@ -22,3 +17,9 @@ from ._html import validity_status as validity_status
 from ._html import validity_text as validity_text
 from ._html import write_run_html as write_run_html
 from ._html import write_sweep_html as write_sweep_html
+from ._modes import ModeShapes as ModeShapes
+from ._modes import ResponseCurve as ResponseCurve
+from ._modes import mode_frames as mode_frames
+from ._modes import render_mode_animation as render_mode_animation
+from ._modes import render_modes as render_modes
+from ._sweep import render_sweep_maps as render_sweep_maps
