@@ -153,11 +153,9 @@ def main(argv=None) -> int:
 
 
 def _main(argv: list[str]) -> int:
-    import jax
+    from jaxrod.io import SceneError, argv_problem, configure_application, read_scene, scene_file
 
-    jax.config.update("jax_enable_x64", True)  # the application edge: float64 throughout
-
-    from jaxrod.io import SceneError, argv_problem, read_scene, scene_file
+    configure_application()  # the application edge: float64, the compilation cache
 
     from . import _io, _report
     from ._fit import FitError, fingerprint, fit

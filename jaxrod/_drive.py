@@ -123,7 +123,8 @@ def phases(t, omega_modes):
 
 
 def theta_series(trig, coef):
-    r"""$\sum_k c_{k,1}\cos + c_{k,2}\sin$: `trig` `(T, k, 2)`, `coef` `(P..., k, 2)` -> `(T, P...)`.
+    r"""$\sum_k c_{k,1}\cos + c_{k,2}\sin$: `trig` `(T, k, 2)`, `coef` `(P..., k, 2)` ->
+    `(T, P...)`.
 
     For a few modes, explicit broadcasting: the contraction is tiny, and as a dot it would not fuse
     with the cos/sin that follow. For many modes, one contraction (linear cost, no unrolling).
@@ -140,7 +141,8 @@ def theta_series(trig, coef):
 
 
 def envelope(coef):
-    r"""$\sum_k |(c_{k,1}, c_{k,2})|$ over the last two axes: the largest $|\theta|$ over all $t$."""
+    r"""$\sum_k |(c_{k,1}, c_{k,2})|$ over the last two axes: the largest $|\theta|$ over all
+    $t$."""
     q = jnp.sum(coef**2, axis=-1)
     pos = q > 0
     return jnp.sum(jnp.where(pos, jnp.sqrt(jnp.where(pos, q, 1.0)), 0.0), axis=-1)

@@ -67,7 +67,8 @@ def default_tolerances(dtype) -> tuple[float, float]:
 
 
 def default_quad_tol(dtype, length):
-    r"""The default tolerance of the $\theta \to r$ quadrature: $\max(10^{-10}, 10^4\epsilon)\,L$."""
+    r"""The default tolerance of the $\theta \to r$ quadrature:
+    $\max(10^{-10}, 10^4\epsilon)\,L$."""
     eps = float(jnp.finfo(dtype).eps)
     return max(1e-10, 1e4 * eps) * length
 

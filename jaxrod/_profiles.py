@@ -1,8 +1,8 @@
 r"""Profiles along the rod: functions of arc length $s$ for $R(s)$, $\rho(s)$ and $B(s)$.
 
 Every profile is an `equinox.Module`, so its array fields are pytree leaves that `jax.grad` can
-differentiate (a radius scale, spline values, ...), and every profile is a pure, jittable function of
-`s` (so $B'(s)$ can come from autodiff).
+differentiate (a radius scale, spline values, ...), and every profile is a pure, jittable function
+of `s` (so $B'(s)$ can come from autodiff).
 """
 
 from __future__ import annotations
@@ -209,8 +209,8 @@ class Polynomial(AbstractProfile):
 
 
 class LogSpline(AbstractProfile):
-    r"""A smooth positive profile: $f(s) = \exp(S(s))$, where $S$ is the natural cubic spline through
-    the values `log_values` at $K$ uniform knots on $[0, \text{length}]$.
+    r"""A smooth positive profile: $f(s) = \exp(S(s))$, where $S$ is the natural cubic spline
+    through the values `log_values` at $K$ uniform knots on $[0, \text{length}]$.
 
     Positive by construction, $C^2$ (so $B' = 4(R'/R)B$ is continuous), and differentiable in its
     knot values: the parametrisation used when fitting $R(s)$.

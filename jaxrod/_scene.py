@@ -1,7 +1,8 @@
 r"""The scene: the rod's structure, the drive (its modes) and the base position.
 
-All parts are `equinox.Module` pytrees. Arrays (lengths, moduli, $\gamma$, $\delta$, $P$, $r_0$, profile
-parameters) are leaves that can be differentiated; choices (scheme, $B'$ treatment, $m$) are static.
+All parts are `equinox.Module` pytrees. Arrays (lengths, moduli, $\gamma$, $\delta$, $P$, $r_0$,
+profile parameters) are leaves that can be differentiated; choices (scheme, $B'$ treatment, $m$) are
+static.
 """
 
 from __future__ import annotations
@@ -55,8 +56,8 @@ class Rod(eqx.Module):
         density: $\rho(s) > 0$, likewise. It enters (4.4) pointwise (derivatives of $\rho$ are
             neglected, as Section 5.3 says).
         youngs_modulus: $E > 0$.
-        stiffness: optional $B(s)$ given directly (then $E$ is not used for $B$), e.g. the appendix's
-            `Polynomial` coefficients.
+        stiffness: optional $B(s)$ given directly (then $E$ is not used for $B$), e.g. the
+            appendix's `Polynomial` coefficients.
         b_prime: `"auto"` ($B'$ by autodiff of $B$), `"zero"` (drop the $B'$ term), or a profile or
             callable giving $B'(s)$ by hand (as the appendix does).
     """

@@ -23,9 +23,10 @@ from . import _drive
 
 
 class Spatial(eqx.Module):
-    r"""The $t$-independent part of a simulation: $\theta$'s mode coefficients where they are needed.
+    r"""The $t$-independent part of a simulation: $\theta$'s mode coefficients where needed.
 
-    $\theta(\sigma, t) = \theta_0 + \sum_k c_{k1}(\sigma)\cos(\omega_k t) + c_{k2}(\sigma)\sin(\omega_k t)$.
+    $\theta(\sigma, t) = \theta_0 + \sum_k c_{k1}(\sigma)\cos(\omega_k t)
+    + c_{k2}(\sigma)\sin(\omega_k t)$.
 
     Attributes:
         m: the modes' frequency multipliers (static), for the time evaluation.

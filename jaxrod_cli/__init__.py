@@ -62,10 +62,9 @@ def _main(argv) -> int:
 
         return importlib.import_module("fitting.cli").main(argv[1:])
 
-    import jax
+    from jaxrod.io import OutputPathError, SceneError, argv_problem, configure_application
 
-    jax.config.update("jax_enable_x64", True)  # the application edge: float64 throughout
-    from jaxrod.io import OutputPathError, SceneError, argv_problem
+    configure_application()  # the application edge: float64, the compilation cache
 
     if argv_problem(argv):
         return fail(argv_problem(argv), EXIT_BAD_INPUT)

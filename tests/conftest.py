@@ -1,4 +1,9 @@
+import os
+
 import jax
+
+# the command line's compilation cache stays out of the tests (its own test sets it)
+os.environ.setdefault("JAXROD_CACHE_DIR", "off")
 
 # float64 for accuracy: enabled here, at the application edge, never inside the library.
 jax.config.update("jax_enable_x64", True)

@@ -3,6 +3,8 @@
 Nothing here is part of the numerical core; it builds `jaxrod.Scene` objects and writes arrays.
 """
 
+from ._app import cache_directory as cache_directory
+from ._app import configure_application as configure_application
 from ._expr import Expression as Expression
 from ._expr import ExpressionError as ExpressionError
 from ._expr import parse_expression as parse_expression

@@ -1,0 +1,72 @@
+"""What an application (the command line, a notebook, a benchmark) sets up before it simulates.
+
+The library itself never changes `jax.config`; an application calls `configure_application()` at
+its edge: float64, and JAX's persistent compilation cache in the user's cache directory, so a
+second run of the same command skips XLA compilation.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+__all__ = ["cache_directory", "configure_application"]
+
+#: Environment variable naming the compilation cache directory (`off` or empty: no cache).
+CACHE_ENV = "JAXROD_CACHE_DIR"
+
+
+def cache_directory() -> Path | None:
+    """Where the compilation cache lives: `$JAXROD_CACHE_DIR`, else `$XDG_CACHE_HOME/jaxrod/xla`,
+    else `~/.cache/jaxrod/xla`; None when `$JAXROD_CACHE_DIR` is `off` or empty."""
+    value = os.environ.get(CACHE_ENV)
+    if value is not None:
+        if value.strip().lower() in ("", "off", "none", "0"):
+            return None
+        return Path(value).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "jaxrod" / "xla"
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe-"):
+            pass
+        return True
+    except OSError:
+        return False
+
+
+def configure_application(*, x64: bool = True, cache: bool = True) -> str:
+    """Enable float64 and (when possible) the persistent compilation cache.
+
+    The cache is used when its directory can be created and written; a directory that exists but
+    is read-only (a shared, pre-filled cache) is read and never written (JAX's warnings about the
+    failed writes are silenced); one that cannot be read or created is not used. A broken cache
+    never stops a run.
+
+    Returns:
+        A line saying what was set up (for `--verbose` output and tests).
+    """
+    import jax
+
+    if x64:
+        jax.config.update("jax_enable_x64", True)
+    folder = cache_directory() if cache else None
+    if folder is None:
+        return "compilation cache: off"
+    if _writable(folder):
+        state = "on"
+    elif folder.is_dir() and os.access(folder, os.R_OK | os.X_OK):
+        state = "read-only"
+        warnings.filterwarnings("ignore", message="Error writing persistent compilation cache")
+    else:
+        return f"compilation cache: off ({folder} cannot be created or read)"
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    # cache every compilation: the CLI's are each a fraction of a second to a few seconds
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return f"compilation cache: {state} ({folder})"
