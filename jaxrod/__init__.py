@@ -10,6 +10,8 @@ from ._batch import init_distributed as init_distributed
 from ._batch import simulate_batch as simulate_batch
 from ._batch import stack_scenes as stack_scenes
 from ._continuous import Continuous as Continuous
+from ._memory import MemoryEstimate as MemoryEstimate
+from ._memory import memory_estimate as memory_estimate
 from ._options import AMPLITUDES as AMPLITUDES
 from ._options import KAPPA_LIMIT as KAPPA_LIMIT
 from ._options import OUTPUTS as OUTPUTS

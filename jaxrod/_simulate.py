@@ -9,6 +9,7 @@ this module checks the inputs, dispatches, refines the quadrature when asked to,
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 
@@ -18,6 +19,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._continuous import Continuous
+from ._memory import check_budget, memory_estimate
 from ._options import (
     AMPLITUDES,
     KAPPA_LIMIT,
@@ -106,6 +108,7 @@ def simulate(
     outputs=OUTPUTS,
     throw: bool = True,
     kappa_limit: float = KAPPA_LIMIT,
+    max_memory: float | None = None,
 ) -> Result:
     r"""Simulate an oscillating rod: $\theta(s,t)$, $\kappa$, $r(s,t)$ and the tip path.
 
@@ -139,6 +142,10 @@ def simulate(
             With `throw=False` the result is returned and `result.validity.ok` is false.
         kappa_limit: curvature beyond which the model's small-curvature assumption is reported as
             violated (default 20, the seed's Section 6.3.1).
+        max_memory: bytes the run may use (default: the memory the system says is available).
+            With concrete inputs the need is estimated before any work (`jaxrod.memory_estimate`):
+            a run that cannot fit raises `ValueError` with the estimate; one whose per-frame work
+            alone is too large is evaluated in chunks of frames.
 
     Returns:
         A `jaxrod.Result`.
@@ -174,6 +181,13 @@ def simulate(
         raise ValueError(f"`kappa_limit` must be a positive number, got {kappa_limit!r}.")
     if not (math.isfinite(kappa_limit) and kappa_limit > 0):
         raise ValueError(f"`kappa_limit` must be positive and finite, got {kappa_limit!r}.")
+    if max_memory is not None and not (
+        isinstance(max_memory, (int, float))
+        and not isinstance(max_memory, bool)
+        and math.isfinite(max_memory)
+        and max_memory > 0
+    ):
+        raise ValueError(f"`max_memory` must be a positive number of bytes, got {max_memory!r}.")
     dtype = jnp.result_type(float)
     scene_concrete = _is_concrete(scene)
     L = float(scene.rod.length) if scene_concrete else None
@@ -211,6 +225,16 @@ def simulate(
         else:
             t_j = jnp.asarray(t).astype(dtype)
     concrete = scene_concrete and s_np is not None and t_np is not None
+    chunk = None
+    if concrete:  # sizes first, before any work (the panel count follows from the shapes alone)
+        n_pts, n_t = int(s_j.shape[0]), int(t_j.shape[0])
+        sized = scheme.prepared(scene, s_j, concrete=False)
+        chunk = check_budget(
+            memory_estimate(scene, sized, n_pts, n_t, outputs),
+            max_memory,
+            f"simulating {n_pts} points x {n_t} frames x {len(scene.drive.modes)} mode(s) "
+            f"({scheme.name} scheme)",
+        )
     if scene_concrete and s_np is not None:
         check_structure(scene, s_np)
 
@@ -225,6 +249,7 @@ def simulate(
         amplitude=amplitude,
         kappa_limit=float(kappa_limit),
         concrete=concrete,
+        chunk=chunk,
     )
     res = run(scheme, refinements=0)
     if concrete and auto:
@@ -259,9 +284,9 @@ def simulate(
     return res
 
 
-def _run(scene, scheme, *, s, t, outputs, amplitude, kappa_limit, concrete, refinements):
+def _run(scene, scheme, *, s, t, outputs, amplitude, kappa_limit, concrete, refinements, chunk):
     """One simulation at fixed settings: the spatial stage, the choice of time evaluation (host
-    side, when the coefficients are concrete), the frames."""
+    side, when the coefficients are concrete), the frames (in chunks of `chunk` frames)."""
     sp = _spatial(scene, scheme, s, outputs, amplitude)
     time = scheme.time
     if concrete and sp.nodes is not None:
@@ -270,7 +295,55 @@ def _run(scene, scheme, *, s, t, outputs, amplitude, kappa_limit, concrete, refi
     if sp.nodes is None:
         kind, nodes, panels = "none", 0, 0
     info = (scheme.name, kind, nodes, panels, refinements, getattr(scheme.quadrature, "tol", None))
-    return _frames(scene.rod.length, sp, t, s, time, outputs, amplitude, kappa_limit, info)
+    args = (scene.rod.length, sp)
+    rest = (s, time, outputs, amplitude, kappa_limit, info)
+    n_t = int(t.shape[0])
+    if chunk is None or chunk >= n_t:
+        return _frames(*args, t, *rest)
+    # chunks of equal size (one compilation; the last padded with its final time)
+    parts = []
+    for start in range(0, n_t, chunk):
+        piece = t[start : start + chunk]
+        pad = chunk - piece.shape[0]
+        if pad:
+            piece = jnp.concatenate([piece, jnp.broadcast_to(piece[-1], (pad,))])
+        res = _frames(*args, piece, *rest)
+        n = chunk - pad
+        parts.append(
+            dataclasses.replace(
+                res, **{f: None if getattr(res, f) is None else getattr(res, f)[:n] for f in _TIMED}
+            )
+        )
+    return _join(parts, t)
+
+
+_TIMED = ("r", "theta", "kappa", "tip")
+
+
+def _join(parts, t):
+    """One `Result` from results over consecutive chunks of frames."""
+
+    def cat(name):
+        arrays = [getattr(p, name) for p in parts]
+        return None if arrays[0] is None else jnp.concatenate(arrays, axis=0)
+
+    v = [p.validity for p in parts]
+    validity = dataclasses.replace(
+        v[0],
+        finite=jnp.all(jnp.stack([x.finite for x in v])),
+        quad_error=jnp.max(jnp.stack([x.quad_error for x in v])),
+        time_error=jnp.max(jnp.stack([x.time_error for x in v])),
+    )
+    first = parts[0]
+    return dataclasses.replace(
+        first,
+        t=t,
+        r=cat("r"),
+        theta=cat("theta"),
+        kappa=cat("kappa"),
+        tip=cat("tip"),
+        validity=validity,
+    )
 
 
 @eqx.filter_jit

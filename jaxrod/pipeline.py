@@ -65,6 +65,7 @@ def run_scene(
     compare: str | None = None,
     compare_value=None,
     kappa_limit: float = 20.0,
+    max_memory: float | None = None,
     distance_until: float | None = None,
     intersections: bool = True,
     **solve,
@@ -78,6 +79,7 @@ def run_scene(
             `"none"` disables it.
         compare_value: the comparison's constant (`"mean"`, `"base"`, `"tip"` or a number).
         kappa_limit: the model's curvature limit for the validity report.
+        max_memory: bytes each simulation may use (default: what the system has available).
         distance_until: also report the tip distance over [0, this time] (default: the scene's
             `[metrics] distance_until`).
         intersections: test frames for self-intersection (costly for very long runs).
@@ -99,7 +101,9 @@ def run_scene(
     compare_spec = None if compare == "none" else spec.comparison(compare, compare_value)
     compare_scene = None if compare_spec is None else compare_spec.build()
     outputs = ("r", "theta", "kappa", "tip")
-    result = jaxrod.simulate(scene, outputs=outputs, throw=False, kappa_limit=kappa_limit)
+    result = jaxrod.simulate(
+        scene, outputs=outputs, throw=False, kappa_limit=kappa_limit, max_memory=max_memory
+    )
     compare_result = None
     if compare_spec is not None:
         compare_result = jaxrod.simulate(
@@ -109,6 +113,7 @@ def run_scene(
             outputs=outputs,
             throw=False,
             kappa_limit=kappa_limit,
+            max_memory=max_memory,
         )
     if distance_until is None:
         distance_until = spec.data.get("metrics", {}).get("distance_until")

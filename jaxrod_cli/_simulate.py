@@ -30,7 +30,7 @@ MIN_FPS, MAX_FPS = 0.01, 1000.0
 
 def register(sub) -> None:
     """Add the `simulate` command to the subparsers `sub`."""
-    from jaxrod.io import integer, number
+    from jaxrod.io import integer, memory_size, number
 
     sim = sub.add_parser("simulate", help="simulate a scene; print validity and metrics")
     sim.add_argument("scene", help="preset name or scene TOML path")
@@ -71,6 +71,13 @@ def register(sub) -> None:
         help="curvature limit of the small-curvature model (default 20)",
     )
     sim.add_argument(
+        "--max-memory",
+        type=memory_size,
+        metavar="SIZE",
+        help="memory the run may use, e.g. 4G (default: what the system has available); a run "
+        "that cannot fit is refused before any work",
+    )
+    sim.add_argument(
         "--allow-invalid",
         action="store_true",
         help="write outputs even when the result is invalid (marked invalid)",
@@ -106,6 +113,7 @@ def cmd_simulate(args) -> int:
         compare=args.compare,
         compare_value=compare_value(args.compare_value),
         kappa_limit=args.kappa_limit,
+        max_memory=args.max_memory,
         distance_until=args.distance_until,
     )
     res = run.result

@@ -28,6 +28,7 @@ from ._options import argv_problem as argv_problem
 from ._options import guarded as guarded
 from ._options import integer as integer
 from ._options import internal_error as internal_error
+from ._options import memory_size as memory_size
 from ._options import number as number
 from ._scenes import MAX_SIZE as MAX_SIZE
 from ._scenes import PRESET_DIR as PRESET_DIR

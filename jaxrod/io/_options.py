@@ -24,7 +24,15 @@ import os
 import sys
 import traceback
 
-__all__ = ["number", "integer", "argv_problem", "guarded", "internal_error", "BUG_REPORT"]
+__all__ = [
+    "number",
+    "integer",
+    "memory_size",
+    "argv_problem",
+    "guarded",
+    "internal_error",
+    "BUG_REPORT",
+]
 
 # where a user should send an internal error (one place, for the maintainers to point elsewhere)
 BUG_REPORT = "the jaxrod issue tracker (with the command line and this message)"
@@ -86,6 +94,41 @@ def integer(*, minimum: int | None = None, maximum: int | None = None):
 
     parse.__name__ = "integer"
     return parse
+
+
+_UNITS = {
+    "": 1,
+    "b": 1,
+    "k": 1e3,
+    "kb": 1e3,
+    "m": 1e6,
+    "mb": 1e6,
+    "g": 1e9,
+    "gb": 1e9,
+    "t": 1e12,
+    "tb": 1e12,
+    "kib": 2**10,
+    "mib": 2**20,
+    "gib": 2**30,
+    "tib": 2**40,
+}
+
+
+def memory_size(text: str) -> float:
+    """An argparse `type=` for a memory size: bytes, or a number with k/M/G/T (powers of 1000) or
+    KiB/MiB/GiB/TiB, e.g. `4G`, `500MB`, `2GiB`."""
+    raw = str(text).strip()
+    digits = raw.rstrip("bBkKmMgGtTiI ")
+    unit = raw[len(digits) :].strip().lower()
+    try:
+        value = float(digits) * _UNITS[unit]
+    except (KeyError, ValueError):
+        raise argparse.ArgumentTypeError(
+            f"must be a memory size such as 4G, 500MB or 2GiB, got {text!r}"
+        ) from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive memory size, got {text!r}")
+    return value
 
 
 def argv_problem(argv) -> str | None:
