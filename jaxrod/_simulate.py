@@ -33,7 +33,6 @@ from ._prefix import Prefix
 from ._profiles import _is_concrete
 from ._scene import Scene, check_structure
 from ._scheme import AbstractScheme, frames
-from ._time import Auto
 from ._validity import SimulationError, Validity
 
 #: Refinement stops after this many doublings of the panels.
@@ -289,8 +288,8 @@ def _run(scene, scheme, *, s, t, outputs, amplitude, kappa_limit, concrete, refi
     side, when the coefficients are concrete), the frames (in chunks of `chunk` frames)."""
     sp = _spatial(scene, scheme, s, outputs, amplitude)
     time = scheme.time
-    if concrete and sp.nodes is not None:
-        time = time.resolved(sp, int(t.shape[0]))
+    if sp.nodes is not None:
+        time = time.resolved(sp, int(t.shape[0])) if concrete else time.traced(sp, int(t.shape[0]))
     kind, nodes, panels = scheme.quadrature_summary()
     if sp.nodes is None:
         kind, nodes, panels = "none", 0, 0
@@ -389,7 +388,7 @@ def _frames(length, sp, t, s, time, outputs, amplitude, kappa_limit, info) -> Re
         quad_panels=panels,
         quadrature=kind,
         refinements=refinements,
-        time_evaluation="direct" if isinstance(time, Auto) else time.name,
+        time_evaluation=time.name,
     )
     return Result(
         t=t,

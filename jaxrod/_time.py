@@ -60,6 +60,11 @@ class AbstractTimeEvaluation(eqx.Module):
         that depends on the data (such as a sample count) is made here."""
         return self
 
+    def traced(self, spatial, t_count: int):
+        """The evaluation to run when the coefficients are traced (under `jit`, `grad`, `vmap`):
+        a choice from static information only (the drive's multipliers, the frame count)."""
+        return self
+
 
 class Direct(AbstractTimeEvaluation):
     r"""$\theta$, $\cos\theta$, $\sin\theta$ at every node for every frame: exact for any $t$ and
@@ -223,12 +228,24 @@ class Spectral(AbstractTimeEvaluation):
         return jnp.max(jnp.sqrt(jnp.sum(d**2, axis=-1)))
 
 
+#: The spectral sample count `Auto` uses under a transformation (where it cannot be chosen from
+#: the data): enough for a single mode up to |theta| ~ 20 rad; beyond, the error estimate says so.
+TRACED_SAMPLES = 64
+
+
 class Auto(AbstractTimeEvaluation):
     """`Spectral` where the drive is periodic and it is cheaper (its samples fewer than half the
-    frames), `Direct` otherwise — and `Direct` under a transformation (where the sample count
-    cannot be chosen from the data). The validity report says which ran."""
+    frames), `Direct` otherwise. Under a transformation, where the sample count cannot be chosen
+    from the data, `Spectral(64)` when the drive is periodic and there are at least 256 frames
+    (its error estimate flags a $\theta$ too large for it), else `Direct`. The validity report
+    says which ran."""
 
     name: ClassVar[str] = "auto"
+
+    def traced(self, spatial, t_count):
+        if harmonics(spatial.m) is not None and t_count >= 4 * TRACED_SAMPLES:
+            return Spectral(TRACED_SAMPLES)
+        return Direct()
 
     def resolved(self, spatial, t_count):
         m = samples_needed(spatial)

@@ -123,3 +123,23 @@ def test_harmonics():
     assert harmonics((2.0, 4.0, 6.0)) == (2.0, (1, 2, 3))
     assert harmonics((1.0, 1.5)) == (0.5, (2, 3))
     assert harmonics((1.0, 2**0.5)) is None
+
+
+def test_auto_under_a_transformation():
+    """Under `jit` the sample count cannot come from the data: Auto takes Spectral(64) for a
+    periodic drive with many frames, and its error estimate flags a theta too large for 64."""
+    import jax
+
+    t = np.linspace(0.0, 9.0, 300)
+
+    @jax.jit
+    def run(scene):
+        res = jaxrod.simulate(scene, "continuous", s=S, t=t, throw=False)
+        return res.r, res.validity
+
+    small, v_small = run(_scene(0.3))
+    direct = jaxrod.simulate(_scene(0.3), _with_time("continuous", jaxrod.Direct()), s=S, t=t)
+    assert v_small.time_evaluation == "spectral" and bool(v_small.ok)
+    assert np.max(np.abs(np.asarray(small) - np.asarray(direct.r))) <= 1e-12 * L
+    _, v_large = run(_scene(12.0))  # |theta| of tens of radians: 64 samples alias
+    assert not bool(v_large.time_ok) and not bool(v_large.ok)
