@@ -38,12 +38,13 @@ def make_scheme(scheme: str, **options):
     """A jaxrod scheme object from the benchmark tables' plain options.
 
     `options`: `quad_nodes`, `quad_panels`, `quad_tol`, `solver`, `rtol`/`atol` (a PIDController),
-    `adjoint`, `max_steps`, `prefix_method` ("expm" or "diffrax", prefix scheme).
+    `adjoint`, `max_steps`, `prefix_method` ("expm" or "diffrax", prefix scheme), `time`
+    ("auto", "direct", "spectral" or a `jaxrod.AbstractTimeEvaluation`).
     """
     import diffrax
 
     known = {"quad_nodes", "quad_panels", "quad_tol", "solver", "rtol", "atol", "adjoint",
-             "max_steps", "prefix_method"}
+             "max_steps", "prefix_method", "time"}
     unknown = set(options) - known
     if unknown:
         raise ValueError(f"unknown scheme options {sorted(unknown)}")
@@ -60,6 +61,11 @@ def make_scheme(scheme: str, **options):
             rtol=options.get("rtol", 1e-13), atol=options.get("atol", 1e-14)
         )
     ode = {k: options[k] for k in ("adjoint", "max_steps") if k in options}
+    if "time" in options:
+        tm = options["time"]
+        if isinstance(tm, str):
+            tm = {"auto": jaxrod.Auto, "direct": jaxrod.Direct, "spectral": jaxrod.Spectral}[tm]()
+        ode["time"] = tm
     if controller is not None:
         ode["stepsize_controller"] = controller
     if scheme == "continuous":

@@ -46,10 +46,11 @@ DEFAULT_ONLY = {("appendix", "prefix"), ("antenna", "prefix")}
 def settings_for(scheme, full):
     """(label, simulate kwargs). The first one is jaxrod's default."""
     if scheme == "continuous":
-        s = [("default (Dopri8, rtol 1e-11, 4 GL nodes)", {})]
+        s = [("default (Dopri8 rtol 1e-13, 3 GL nodes, auto time)", {})]
         s += [
+            ("direct time evaluation", dict(time="direct")),
             ("Dopri8 rtol 1e-8", dict(rtol=1e-8, atol=1e-11)),
-            ("Dopri8 rtol 1e-13", dict(rtol=1e-13, atol=1e-16)),
+            ("Dopri8 rtol 1e-8, direct", dict(rtol=1e-8, atol=1e-11, time="direct")),
         ]
         if full:
             s += [
@@ -58,10 +59,16 @@ def settings_for(scheme, full):
                 ("Kvaerno5 rtol 1e-11 (stiff)", dict(solver=diffrax.Kvaerno5())),
                 ("2 GL nodes", dict(quad_nodes=2)),
                 ("8 GL nodes", dict(quad_nodes=8)),
+                ("grid rule (8th order on the outputs)", dict(grid=True)),
             ]
     else:
-        s = [("default (expm, 8 GL nodes, auto panels)", {})]
-        s += [("4 GL nodes", dict(quad_nodes=4)), ("16 GL nodes", dict(quad_nodes=16))]
+        s = [("default (expm, 12 GL nodes, auto panels, auto time)", {})]
+        s += [
+            ("direct time evaluation", dict(time="direct")),
+            ("6 GL nodes", dict(quad_nodes=6)),
+            ("6 GL nodes, direct", dict(quad_nodes=6, time="direct")),
+            ("16 GL nodes", dict(quad_nodes=16)),
+        ]
         if full:
             s += [
                 ("8 nodes x 1 panel (fixed)", dict(quad_nodes=8, quad_panels=1)),
@@ -84,10 +91,12 @@ def run_group(name, scheme, full, default_only=False):
     settings = settings_for(scheme, full)
     for label, kw in settings[:1] if default_only else settings:
         try:
-            tm = _bench.timed(
-                lambda: jaxrod.simulate(sc, _bench.make_scheme(scheme, **kw), throw=False),
-                repeats=5,
-            )
+            kw = dict(kw)
+            grid = kw.pop("grid", False)
+            obj = _bench.make_scheme(scheme, **kw)
+            if grid:
+                obj = jaxrod.Continuous(quadrature=jaxrod.GridRule(), time=obj.time)
+            tm = _bench.timed(lambda: jaxrod.simulate(sc, obj, throw=False), repeats=5)
             first, warm, samples, res = tm.first, tm.warm, tm.samples, tm.out
             v = res.validity
             err = _bench.max_rel_error(res.r, ref, L)
@@ -108,6 +117,7 @@ def run_group(name, scheme, full, default_only=False):
                 verdict=verdict,
                 quad_error=float(v.quad_error),
                 panels=int(v.quad_panels),
+                time_evaluation=v.time_evaluation,
                 ode_steps=int(np.max(np.asarray(v.ode_steps))),
                 max_theta_ref=theta_ref,
                 ref=ref_note,
@@ -222,6 +232,7 @@ def write(records, elapsed, out_prefix):
                     "-",
                     "-",
                     "-",
+                    "-",
                     "EXCEPTION " + rec["error"][:90],
                     "-",
                 )
@@ -233,6 +244,7 @@ def write(records, elapsed, out_prefix):
                     rec["scene"],
                     kind,
                     rec["setting"],
+                    rec.get("time_evaluation", "-"),
                     rec["compile_s"],
                     rec["warm_s"] * 1e3,
                     cpu,
@@ -245,6 +257,7 @@ def write(records, elapsed, out_prefix):
         "scene",
         "scheme",
         "setting",
+        "time",
         "compile s",
         "warm ms",
         "cpu ms",
@@ -275,7 +288,8 @@ def plot(records, path):
             if r.get("scheme") != scheme or "error" in r or not np.isfinite(r.get("err", np.nan)):
                 continue
             seed = r["setting"].startswith("seed")
-            marker = "*" if seed else ("o" if r["ok"] else "x")
+            shape = "s" if r.get("time_evaluation") == "direct" else "o"
+            marker = "*" if seed else (shape if r["ok"] else "x")
             err = max(r["err"], 1e-16)
             ax.loglog(
                 r["warm_s"],
@@ -285,13 +299,14 @@ def plot(records, path):
                 ms=12 if seed else 7,
                 mfc="none" if (not seed and not r["ok"]) else None,
             )
-        ax.axhline(1e-9, color="0.6", ls="--", lw=0.8)
-        ax.axvline(0.010 if scheme == "continuous" else 0.050, color="0.6", ls=":", lw=0.8)
+        ax.axhline(1e-12, color="0.6", ls="--", lw=0.8)
         ax.set_title(f"{scheme} scheme (600 points x 368 frames)")
         ax.set_xlabel("warm wall time per scene [s]")
     axes[0].set_ylabel("max |r - r_ref| / L")
     for n in names:
         axes[1].plot([], [], "o", color=colors[n], label=n)
+    axes[1].plot([], [], "o", color="k", mfc="none", label="spectral time evaluation")
+    axes[1].plot([], [], "s", color="k", mfc="none", label="direct time evaluation")
     axes[1].plot([], [], "*", color="k", ms=12, label="seed A.1 (extrapolated)")
     axes[1].plot([], [], "x", color="k", label="flagged invalid")
     axes[1].legend(fontsize=8, loc="best")

@@ -21,7 +21,15 @@ from __future__ import annotations
 import shlex
 import sys
 
-from ._common import EXIT_BAD_INPUT, compare_value, fail, load_spec, solve_options
+from ._common import (
+    EXIT_BAD_INPUT,
+    compare_value,
+    fail,
+    load_spec,
+    output_option,
+    scene_inputs,
+    solve_options,
+)
 
 EXIT_INCOMPLETE = 4
 
@@ -46,8 +54,16 @@ def register(sub) -> None:
     solve_options(p)
     p.add_argument("--out", required=True, metavar="DIR.zarr", help="the Zarr store")
     p.add_argument("--tips", action="store_true", help="also store every cell's tip path")
-    p.add_argument("--plot", metavar="FILE.png", help="heat maps over the first two axes")
+    output_option(p, "--plot", metavar="FILE.png", help="heat maps over the first two axes")
+    output_option(
+        p,
+        "--html",
+        metavar="FILE.html",
+        help="clickable heat maps over the first two axes (a click shows the cell's tip path, "
+        "with --tips, and its validity)",
+    )
     p.add_argument("--compare", metavar="ROD", help="comparison rod (as for simulate; 'none')")
+    scene_inputs(p, scene="the scene", compare="the comparison scene (`--compare`)")
     p.add_argument("--compare-value", metavar="V", help="the comparison constant")
     p.add_argument("--kappa-limit", type=float, default=20.0, help="curvature limit (default 20)")
     p.add_argument(
@@ -101,6 +117,11 @@ def cmd_sweep(args) -> int:
     )
 
     try:
+        from jaxrod.io import check_output_dir, scene_file
+
+        avoid = [("the scene", scene_file(args.scene))]
+        avoid += [(f"the output of `{f}`", getattr(args, f[2:])) for f in ("--plot", "--html")]
+        args.out = str(check_output_dir(args.out, "--out", avoid=[a for a in avoid if a[1]]))
         init_distributed(args)
         spec = load_spec(args)
         table_axes, table_zip = sweep_from_spec(spec)
@@ -110,7 +131,7 @@ def cmd_sweep(args) -> int:
         )
         if args.max_chunks is not None and args.max_chunks < 0:
             raise SweepError(f"`--max-chunks` must be >= 0, got {args.max_chunks}")
-    except (SweepError, ValueError) as err:
+    except (SweepError, ValueError) as err:  # OutputPathError and SceneError are ValueErrors
         return fail(str(err), EXIT_BAD_INPUT)
     command = "jaxrod " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else ""
     lead = jax.process_index() == 0
@@ -154,7 +175,55 @@ def cmd_sweep(args) -> int:
     if args.plot and lead:
         path = plot_store(args.out, args.plot)
         print(f"wrote {path}")
+    if args.html and lead:
+        path = html_store(args.out, args.html)
+        print(f"wrote {path}")
     return 0
+
+
+def html_store(store_path: str, html: str) -> str:
+    """The clickable heat maps of a finished sweep store (first two dimensions, others at 0)."""
+    import json
+
+    import numpy as np
+    import zarr
+
+    from jaxrod.render import write_sweep_html
+
+    g = zarr.open_group(store_path, mode="r")
+    attrs = dict(g.attrs)
+    axes = attrs["axes"]
+    if isinstance(axes, str):
+        axes = json.loads(axes)
+    valid = np.asarray(g["valid"][...])
+    zipped = bool(attrs.get("zip")) or valid.ndim == 1
+    index = (slice(None),) if zipped else (slice(None),) * 2 + (0,) * max(0, valid.ndim - 2)
+
+    def grid(x):
+        x = np.asarray(x)[index]
+        return x[None] if zipped else x
+
+    names = ["tip_distance", "max_abs_theta", "max_abs_kappa"]
+    names += ["deviation"] if "deviation" in g else []
+    variables = {name: grid(np.asarray(g[name][...], dtype=float)) for name in names}
+    variables["whipping"] = grid((np.asarray(g["motion"][...]) == "whipping").astype(float))
+    reasons = grid(np.asarray(g["reason"][...]).astype(object)) if "reason" in g else None
+    tips = grid(np.asarray(g["tip"][...], dtype=float)) if "tip" in g else None
+    if zipped:
+        pair = [("", [0]), (" / ".join(a["key"] for a in axes), list(range(valid.shape[0])))]
+    else:
+        pair = [(a["key"], a["values"]) for a in axes[:2]]
+    notes = []
+    if not zipped and valid.ndim > 2:
+        notes.append(
+            "shown at " + ", ".join(f"{a['key']} = {a['values'][0]:g}" for a in axes[2:])
+        )
+    notes.append(f"store: {store_path}")
+    return str(
+        write_sweep_html(
+            html, pair, variables, grid(valid), reasons, tips, title="sweep", notes=notes
+        )
+    )
 
 
 def plot_store(store_path: str, png: str) -> str:

@@ -132,9 +132,15 @@ def test_interrupted_sweep_resumes_to_the_same_store(scene_path, swept, tmp_path
 def test_cli_sweep_plot_refusals_and_force(scene_path, tmp_path, capsys):
     out = str(tmp_path / "c.zarr")
     png = str(tmp_path / "c.png")
+    page = tmp_path / "c.html"
     args = ["sweep", scene_path, "--axis", "drive.P=1.2,1.4", "--out", out, "--no-progress"]
-    assert cli([*args, "--plot", png]) == 0
+    assert cli([*args, "--plot", png, "--html", str(page)]) == 0
     assert os.path.getsize(png) > 1000
+    text = page.read_text()
+    assert "drive.P" in text and "tip_distance" in text  # the axis and a variable of the store
+    # an output that is the scene itself is refused before any work
+    assert cli([*args, "--html", scene_path]) == 2
+    assert "the scene" in capsys.readouterr().err
     other = ["sweep", scene_path, "--axis", "drive.P=1.2,1.5", "--out", out, "--no-progress"]
     assert cli(other) == 2
     assert "holds another sweep" in capsys.readouterr().err
