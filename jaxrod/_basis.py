@@ -13,7 +13,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _drive
-from ._continuous import Continuous
 from ._options import AMPLITUDES, amplitude_factor, check_choice
 from ._scene import Scene
 from ._simulate import as_scheme
@@ -60,7 +59,7 @@ def _theta_basis(scene, scheme, s, amplitude):
     table = _drive.ModeTable.of(drive)
     omega, omega_modes, m_modes = _drive.frequencies(table, drive.P, dtype)
     rho = jax.vmap(rod.density)(s)
-    if isinstance(scheme, Continuous):
+    if scheme.name == "continuous":
         phi, _, _ = scheme.fundamental(rod, omega, s)
     else:
         phi = scheme.propagator(rod, omega, s, s[:, None])[:, 0]

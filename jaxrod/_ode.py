@@ -16,7 +16,6 @@ $\Phi(0) = \mathbb{1}$) per distinct $\omega$ serves them all: $y(s) = \Phi(s)\,
 
 from __future__ import annotations
 
-import diffrax
 import jax
 import jax.numpy as jnp
 
@@ -51,6 +50,8 @@ def continuous_fundamental(rod, omega, save_s, *, solver, stepsize_controller, m
     Returns:
         `(Phi, ok, num_steps)` with `Phi` of shape `(M, n, 4, 4)`.
     """
+    import diffrax  # only the continuous scheme (and diffrax prefixes) need it: imported on use
+
     omega2 = omega**2
     n = omega.shape[0]
     dtype = save_s.dtype
@@ -215,6 +216,8 @@ def prefix_fundamental_diffrax(
     Each prefix is solved in the unit variable $x \in [0, 1]$ ($d\Phi/dx = s_i A_i \Phi$), so all
     prefixes share the save points `unit_x` (`(Q,)`). Returns `(Phi (N, Q, n, 4, 4), ok, steps)`.
     """
+    import diffrax
+
     n = c0.shape[1]
     dtype = s_points.dtype
     order = jnp.argsort(unit_x)

@@ -11,7 +11,6 @@ import dataclasses
 import math
 from typing import ClassVar
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -47,9 +46,10 @@ class Prefix(AbstractScheme):
     """
 
     quadrature: GaussPanels = GaussPanels(nodes=12)
-    solver: diffrax.AbstractSolver | None = None
-    stepsize_controller: diffrax.AbstractStepSizeController | None = None
-    adjoint: diffrax.AbstractAdjoint | None = None
+    # diffrax is imported only when a diffrax `solver` is used (annotations are not evaluated)
+    solver: diffrax.AbstractSolver | None = None  # noqa: F821
+    stepsize_controller: diffrax.AbstractStepSizeController | None = None  # noqa: F821
+    adjoint: diffrax.AbstractAdjoint | None = None  # noqa: F821
     max_steps: int = eqx.field(static=True, default=16384)
     squarings: int | None = eqx.field(static=True, default=None)
     time: AbstractTimeEvaluation = Auto()
@@ -111,6 +111,8 @@ class Prefix(AbstractScheme):
     def fundamental(self, rod, omega, pts, unit):
         r"""$\Phi_i$ at `pts[i] * unit` for each prefix by the diffrax `solver`:
         `(Np, Q, n, 4, 4)`, ok, steps."""
+        import diffrax
+
         dtype = pts.dtype
         c0, c2, c3 = _ode.frozen_operator(rod, omega, pts)  # (Np, n)
         rtol, atol = default_tolerances(dtype)

@@ -18,7 +18,6 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._continuous import Continuous
 from ._memory import check_budget, memory_estimate
 from ._options import (
     AMPLITUDES,
@@ -29,7 +28,6 @@ from ._options import (
     check_choice,
     default_quad_tol,
 )
-from ._prefix import Prefix
 from ._profiles import _is_concrete
 from ._scene import Scene, check_structure
 from ._scheme import AbstractScheme, frames
@@ -74,7 +72,13 @@ def as_scheme(scheme) -> AbstractScheme:
     if isinstance(scheme, AbstractScheme):
         return scheme
     check_choice(scheme, "scheme", SCHEMES)
-    return Continuous() if scheme == "continuous" else Prefix()
+    if scheme == "continuous":  # imported here: a prefix-only run never imports diffrax
+        from ._continuous import Continuous
+
+        return Continuous()
+    from ._prefix import Prefix
+
+    return Prefix()
 
 
 def _as_points(x, name, minimum):
