@@ -160,12 +160,12 @@ def test_row1_the_comparison_scene_and_the_other_outputs_count_too(tmp_path, sce
 
 
 def test_row1_a_preset_is_an_input_too(tmp_path, monkeypatch):
-    import jaxrod.io._scenes as scenes
+    import jaxrod.io._scene_files as scene_files
 
     presets = tmp_path / "presets"
     presets.mkdir()
     (presets / "tiny.toml").write_text(TINY)
-    monkeypatch.setattr(scenes, "PRESET_DIR", presets)
+    monkeypatch.setattr(scene_files, "PRESET_DIR", presets)
     before = tree(tmp_path)
     code, _, err = run("simulate", "tiny", "--out", presets / "tiny.toml")
     assert_clean_failure(code, err)

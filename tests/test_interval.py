@@ -19,7 +19,8 @@ from strategies import EXPRESSIONS
 
 import jaxrod
 from jaxrod.io import SceneError, parse_expression, prove_positive, scene_from_toml
-from jaxrod.io._interval import Interval, enclosure, stiffness_enclosure
+from jaxrod.io._enclosure import enclosure, stiffness_enclosure
+from jaxrod.io._interval import Interval
 
 # CI: a fixed, derandomised set; JAXROD_FUZZ_EXAMPLES=N searches N fresh random examples instead
 _SEARCH = int(os.environ.get("JAXROD_FUZZ_EXAMPLES", "0"))

@@ -34,7 +34,9 @@ import jax
 import numpy as np
 
 from ._keys import KeyPathError, get_key, set_key
-from ._scenes import SceneError, SceneSpec, scene_from_dict
+from ._scene_context import SceneError
+from ._scene_reader import scene_from_dict
+from ._scene_spec import SceneSpec
 
 __all__ = [
     "Axis",

@@ -1,0 +1,109 @@
+"""Where scene files are: the presets shipped in `jaxrod/io/presets/`, and a name or path
+resolved to its file (`read_scene`, `load_scene`, `scene_file`)."""
+
+from __future__ import annotations
+
+try:
+    import tomllib
+except ImportError:  # Python 3.10
+    import tomli as tomllib
+from pathlib import Path
+
+from ._scene_context import SceneError
+from ._scene_reader import scene_from_toml
+from ._scene_spec import SceneSpec
+
+__all__ = ["PRESET_DIR", "list_presets", "preset_path", "scene_file", "read_scene", "load_scene"]
+
+PRESET_DIR = Path(__file__).parent / "presets"
+
+
+def list_presets() -> dict[str, str]:
+    """Preset names and their one-line descriptions, in file-name order."""
+    out = {}
+    for path in sorted(PRESET_DIR.glob("*.toml"), key=lambda p: _preset_sort_key(p.stem)):
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+        out[path.stem] = data.get("scene", {}).get("description", "")
+    return out
+
+
+def _preset_sort_key(name: str):
+    # "appendix" first, then figures in numeric order (fig4.1a < fig4.2 < fig5.1 < fig10.1)
+    import re
+
+    parts = re.findall(r"\d+|[a-z]+|[^a-z\d]+", name.lower())
+    return [(0, int(p), "") if p.isdigit() else (1, 0, p) for p in parts]
+
+
+def preset_path(name: str) -> Path:
+    """The TOML file of preset `name`; `ValueError` listing the presets if there is none."""
+    path = PRESET_DIR / f"{name}.toml"
+    if not path.is_file() or "/" in name or "\\" in name:
+        names = ", ".join(list_presets())
+        raise SceneError(f"preset {name!r}", "", f"no such preset (presets: {names})")
+    return path
+
+
+def _is_path(text_name: str, path: Path) -> bool:
+    # what `read_scene` takes as a file name rather than a preset name
+    return path.suffix.lower() == ".toml" or path.exists() or "/" in text_name
+
+
+def scene_file(name_or_path: str | Path | None) -> Path | None:
+    """The file `read_scene(name_or_path)` would read (a TOML path or a preset's file), or None if
+    there is none (a missing file, an unknown preset, a keyword such as `constant-radius`).
+
+    The command lines use it to list their inputs, which no output may overwrite.
+    """
+    if name_or_path is None:
+        return None
+    text_name = str(name_or_path)
+    path = Path(name_or_path)
+    if not _is_path(text_name, path):
+        path = PRESET_DIR / f"{text_name}.toml"
+    return path if path.is_file() else None
+
+
+def read_scene(name_or_path: str | Path) -> SceneSpec:
+    """A preset name (`jaxrod scenes`) or a path to a TOML file, validated into a `SceneSpec`."""
+    text_name = str(name_or_path)
+    path = Path(name_or_path)
+    if _is_path(text_name, path):
+        if not path.is_file():
+            raise SceneError(text_name, "", "no such file")
+        source = str(path)
+    else:
+        path = preset_path(text_name)
+        source = f"preset:{text_name}"
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise SceneError(source, "", f"cannot read: {err}") from err
+    return scene_from_toml(text, source)
+
+
+def load_scene(name_or_path: str | Path, **solve_overrides):
+    """Load a preset or a TOML scene file into the `jaxrod.Scene` that `jaxrod.simulate` takes.
+
+    Args:
+        name_or_path: a preset name (`jaxrod scenes` lists them) or a path to a `.toml` file.
+        **solve_overrides: `[solve]` keys to replace (`scheme`, `amplitude`, `points`, `frames`,
+            `t_end`, `base`).
+
+    Returns:
+        A `jaxrod.Scene`.
+
+    Raises:
+        SceneError: (a `ValueError`) naming the file, the key and what is wrong.
+
+    Example:
+        >>> import jaxrod.io
+        >>> scene = jaxrod.io.load_scene("fig6.3", points=50)
+        >>> scene.settings.points
+        50
+    """
+    spec = read_scene(name_or_path)
+    if solve_overrides:
+        spec = spec.replace_solve(**solve_overrides)
+    return spec.build()

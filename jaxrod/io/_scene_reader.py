@@ -1,0 +1,193 @@
+r"""Scene files: TOML in, `jaxrod.Scene` out, with errors naming the file, the key and the problem.
+
+A scene file has the tables `[scene]` (optional description), `[rod]`, `[drive]`, `[solve]` and
+`[compare]` (optional default comparison rod). See the README ("Scene files") for every key. The
+presets shipped with the package (`jaxrod scenes`) are scene files in `jaxrod/io/presets/`.
+
+Loading happens in two steps, both without running the simulator:
+
+1. `read_scene(name_or_path)` parses and validates the TOML into a `SceneSpec`: a normalised,
+   plain-data description (numbers, expression strings, family tables) that prints back to TOML
+   (`SceneSpec.to_toml()`, stored in every `.npz` the CLI writes).
+2. `SceneSpec.build()` makes the `jaxrod.Scene` (equinox modules) that `jaxrod.simulate` takes;
+   `load_scene(name_or_path)` does both.
+
+This module validates the parsed tables (`scene_from_dict`, `scene_from_toml`); the checks
+of profiles and modes are in `_scene_profiles` and `_scene_drive`, the `SceneSpec` in
+`_scene_spec`, presets and file lookup in `_scene_files`, the TOML writer in `_scene_toml`.
+"""
+
+from __future__ import annotations
+
+import copy
+
+try:
+    import tomllib
+except ImportError:  # Python 3.10
+    import tomli as tomllib
+from typing import Any
+
+from .._options import (
+    AMPLITUDES,
+    DEFAULT_FRAMES,
+    DEFAULT_POINTS,
+    DEFAULT_T_END,
+    SCHEMES,
+)
+from ._scene_context import SECTIONS, Context, SceneError, show
+from ._scene_drive import mode_value
+from ._scene_profiles import check_positive_profile, profile_value
+from ._scene_spec import COMPARE_VALUES, SceneSpec
+
+__all__ = ["scene_from_dict", "scene_from_toml"]
+
+_SOLVE_DEFAULTS = {
+    "scheme": SCHEMES[0],
+    "amplitude": AMPLITUDES[0],
+    "points": DEFAULT_POINTS,
+    "frames": DEFAULT_FRAMES,
+    "t_end": DEFAULT_T_END,
+    "base": [0.0, 0.0],
+}
+
+
+def scene_from_dict(data: dict, source: str = "<dict>") -> SceneSpec:
+    """Validate a scene given as nested dicts (the parsed TOML) into a `SceneSpec`."""
+    ctx = Context(source)
+    ctx.table(data, "")
+    ctx.keys(data, tuple(SECTIONS), "")
+    for section in ("rod", "drive"):
+        if section not in data:
+            ctx.fail(section, f"missing table [{section}]")
+    out: dict[str, Any] = {}
+
+    scene = ctx.table(data.get("scene", {}), "scene")
+    ctx.keys(scene, SECTIONS["scene"], "scene")
+    out["scene"] = {k: ctx.string(v, f"scene.{k}") for k, v in scene.items()}
+
+    rod = ctx.table(data["rod"], "rod")
+    ctx.keys(rod, SECTIONS["rod"], "rod")
+    for key in ("length", "radius"):
+        if key not in rod:
+            ctx.fail(f"rod.{key}", "missing")
+    length = ctx.number(rod["length"], "rod.length", positive=True)
+    r: dict[str, Any] = {"length": length}
+    r["radius"] = profile_value(ctx, rod["radius"], "rod.radius", length)
+    r["density"] = profile_value(ctx, rod.get("density", 1.0), "rod.density", length)
+    stiffness = rod.get("bending_stiffness")
+    if "youngs_modulus" in rod:
+        r["youngs_modulus"] = ctx.number(rod["youngs_modulus"], "rod.youngs_modulus", positive=True)
+    elif stiffness is None:
+        ctx.fail(
+            "rod.youngs_modulus",
+            "missing (needed for B = E*pi*R^4/4 unless `bending_stiffness` is given)",
+        )
+    r["bending_stiffness"] = (
+        None
+        if stiffness is None
+        else profile_value(ctx, stiffness, "rod.bending_stiffness", length)
+    )
+    b_prime = rod.get("b_prime", "auto")
+    if isinstance(b_prime, str) and b_prime in ("auto", "zero"):
+        r["b_prime"] = b_prime
+    else:
+        r["b_prime"] = profile_value(ctx, b_prime, "rod.b_prime", length)
+    check_positive_profile(ctx, r["radius"], "rod.radius", length)
+    check_positive_profile(ctx, r["density"], "rod.density", length)
+    if r["bending_stiffness"] is not None:
+        check_positive_profile(ctx, r["bending_stiffness"], "rod.bending_stiffness", length)
+    else:  # B = E*pi*R^4/4 can still underflow to 0 or overflow where R > 0
+        check_positive_profile(ctx, r["radius"], "rod.radius", length, r["youngs_modulus"])
+    out["rod"] = r
+
+    drive = ctx.table(data["drive"], "drive")
+    ctx.keys(drive, SECTIONS["drive"], "drive")
+    if "P" not in drive:
+        ctx.fail("drive.P", "missing (the drive's frequency P)")
+    if "modes" not in drive:
+        ctx.fail(
+            "drive.modes",
+            "missing (a list of modes, e.g. [{ m = 5, gamma = [...], delta = [...] }])",
+        )
+    modes = drive["modes"]
+    if isinstance(modes, dict):
+        modes = [modes]
+    if not isinstance(modes, list) or not modes:
+        ctx.fail("drive.modes", f"must be a non-empty list of mode tables, got {show(modes)}")
+    out["drive"] = {
+        "P": ctx.number(drive["P"], "drive.P", positive=True),
+        "modes": [mode_value(ctx, m, f"drive.modes[{i}]") for i, m in enumerate(modes)],
+    }
+
+    solve = ctx.table(data.get("solve", {}), "solve")
+    ctx.keys(solve, SECTIONS["solve"], "solve")
+    s = dict(_SOLVE_DEFAULTS)
+    s.update(solve)
+    out["solve"] = {
+        "scheme": ctx.choice(s["scheme"], "solve.scheme", SCHEMES),
+        "amplitude": ctx.choice(s["amplitude"], "solve.amplitude", AMPLITUDES),
+        "points": ctx.integer(s["points"], "solve.points", minimum=1),
+        "frames": ctx.integer(s["frames"], "solve.frames", minimum=1),
+        "t_end": ctx.number(s["t_end"], "solve.t_end", nonneg=True),
+        "base": ctx.vector(s["base"], "solve.base", 2),
+    }
+    if "base_angle" in solve:  # a rigid rotation of the rod about its base (radians)
+        out["solve"]["base_angle"] = ctx.number(solve["base_angle"], "solve.base_angle")
+    for i, mode in enumerate(out["drive"]["modes"]):
+        # physical ends translate into conditions on b by (4.9), for one solve on [0, L]
+        if "base" in mode and out["solve"]["amplitude"] != "equation":
+            ctx.fail(
+                f"drive.modes[{i}].base",
+                "physical ends need solve.amplitude = \"equation\" (theta = -b''/(m^2 P^2 rho), "
+                f"4.9), got {out['solve']['amplitude']!r}",
+            )
+        if "base" in mode and out["solve"]["scheme"] != "continuous":
+            ctx.fail(
+                f"drive.modes[{i}].base",
+                'physical ends need solve.scheme = "continuous" (in the prefix scheme "L" '
+                f"is the end of each prefix), got {out['solve']['scheme']!r}",
+            )
+
+    if "compare" in data:
+        compare = ctx.table(data["compare"], "compare")
+        ctx.keys(compare, SECTIONS["compare"], "compare")
+        c: dict[str, Any] = {}
+        if "rod" not in compare:
+            ctx.fail("compare.rod", "missing (constant-radius, constant-density or a scene)")
+        c["rod"] = ctx.string(compare["rod"], "compare.rod")
+        if "value" in compare:
+            v = compare["value"]
+            if isinstance(v, str):
+                c["value"] = ctx.choice(v, "compare.value", COMPARE_VALUES)
+            else:
+                c["value"] = ctx.number(v, "compare.value", positive=True)
+        if "notes" in compare:
+            c["notes"] = ctx.string(compare["notes"], "compare.notes")
+        out["compare"] = c
+
+    if "sweep" in data:  # validated by `jaxrod sweep`; kept out of the scene (and its TOML)
+        sweep = ctx.table(data["sweep"], "sweep")
+        ctx.keys(sweep, SECTIONS["sweep"], "sweep")
+        out["sweep"] = copy.deepcopy(sweep)
+
+    if "metrics" in data:
+        metrics = ctx.table(data["metrics"], "metrics")
+        ctx.keys(metrics, SECTIONS["metrics"], "metrics")
+        mt: dict[str, Any] = {}
+        if "distance_until" in metrics:
+            mt["distance_until"] = ctx.number(
+                metrics["distance_until"], "metrics.distance_until", nonneg=True
+            )
+        if "notes" in metrics:
+            mt["notes"] = ctx.string(metrics["notes"], "metrics.notes")
+        out["metrics"] = mt
+    return SceneSpec(source=source, data=out)
+
+
+def scene_from_toml(text: str, source: str = "<string>") -> SceneSpec:
+    """Parse and validate TOML text into a `SceneSpec`."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise SceneError(source, "", f"not valid TOML: {err}") from err
+    return scene_from_dict(data, source)
