@@ -5,11 +5,10 @@ from ._basis import theta_basis as theta_basis
 
 # Many scenes at once (issue 10)
 from ._batch import BatchResult as BatchResult
-from ._batch import ChunkedMap as ChunkedMap
-from ._batch import init_distributed as init_distributed
 from ._batch import simulate_batch as simulate_batch
-from ._batch import stack_scenes as stack_scenes
+from ._chunked import ChunkedMap as ChunkedMap
 from ._continuous import Continuous as Continuous
+from ._distributed import init_distributed as init_distributed
 from ._options import AMPLITUDES as AMPLITUDES
 from ._options import KAPPA_LIMIT as KAPPA_LIMIT
 from ._options import OUTPUTS as OUTPUTS
@@ -40,6 +39,7 @@ from ._scheme import Spatial as Spatial
 from ._simulate import Result as Result
 from ._simulate import as_scheme as as_scheme
 from ._simulate import simulate as simulate
+from ._stack import stack_scenes as stack_scenes
 from ._time import AbstractTimeEvaluation as AbstractTimeEvaluation
 from ._time import Auto as Auto
 from ._time import Direct as Direct

@@ -153,7 +153,7 @@ def test_cli_sweep_plot_refusals_and_force(scene_path, tmp_path, capsys):
 
 
 def test_blocks_are_contiguous_cells_and_processes_share_them():
-    from jaxrod.io._sweep import process_blocks
+    from jaxrod.io._sweep_plan import process_blocks
 
     plan = SweepPlan((parse_axis("rod.length=lin:1:2:5"), parse_axis("drive.P=lin:1:2:3")), chunk=4)
     assert plan.block_shape == (1, 3) and plan.n_blocks == 5

@@ -1,38 +1,15 @@
 r"""Running a sweep: every cell's scene (and comparison rod) simulated in vmapped, sharded blocks,
 its numbers written to the Zarr store block by block.
 
-Per cell (one compiled program for every block, see `jaxrod.ChunkedMap`): the scene and its
-comparison rod at the sweep's frames and each cell's default points, then
-
-- `valid`, `model_ok`, `max_abs_theta`, `max_abs_kappa`: from the validity report, with the
-  rod-wide structure check ($R$, $\rho$, $B$ positive and finite on 513 points of $[0, L]$ and at
-  the output points, as `jaxrod.check_structure` samples) folded into `valid`;
-- `tip_distance`: the polyline length of the tip over all frames (`jaxrod.metrics.tip_distance`);
-- `motion`: `"whipping"` when the tangent turns by at least $\pi$ along the rod at some time,
-  else `"waving"` (`jaxrod.metrics.classify_motion`'s criterion);
-- `self_intersecting`: a frame's centre-line crosses itself (`jaxrod.metrics.self_intersections`,
-  on the host, only for cells whose tangent turns by $\pi$ or more: no other frame can cross);
-- `deviation`, `compare_valid`: $\max_{s,t}|r - r_\text{compare}|/L$ and the comparison's validity;
-- `tip` (with `tips=True`): the tip path `(t, xy)`; `quad_panels`; `reason`: why a cell is not
-  `valid`/`model_ok` (empty otherwise).
-
-Where `valid` is false the derived numbers are NaN (`tip_distance`, `deviation`, `tip`), `motion`
-is empty and `self_intersecting` false: read them through `ds.where(ds.valid)`.
-
-Panels: chosen once, from concrete runs (with automatic refinement) of the probe cells (the
-corners of the grid and its centre), scene and comparison; a cell whose quadrature estimate
-fails at that count is re-run alone on the host with doubled panels (up to 4 times), through the
-same cell function. Prefix scheme: the squarings of the exponential are the most any cell needs
-(a cheap pass over all cells). Both are stored in the attributes, so a resumed sweep computes
+The cells' scenes come from `jaxrod.io._sweep_scenes.CellBuilder`, the numbers stored per cell
+from `jaxrod.io._sweep_values`, the compiled cell function and its rule (panels, squarings) from
+`jaxrod.io._sweep_runner`. The rule is stored in the attributes, so a resumed sweep computes
 exactly what the interrupted one would have.
 
 Processes (`jax.distributed`): the store's blocks are numbered in C order of the cells; process
 `p` of `P` computes and writes the blocks `j` with `j % P == p`. Each step every process computes
 one of its blocks (all together, one SPMD program over the mesh of every device); process 0
 creates the store before the others open it.
-
-Why this module is long: the per-cell function, the rule (panels, squarings), the host-side
-refinement and the block loop with its resume and process logic must agree with one another.
 """
 
 from __future__ import annotations
@@ -40,19 +17,17 @@ from __future__ import annotations
 import dataclasses
 import time
 
-import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from ._sweep import CellBuilder, SweepPlan, process_blocks
+from .._stack import member
+from ._sweep_plan import SweepPlan, process_blocks
+from ._sweep_runner import choose_rule, refinable, runner_for, validities
+from ._sweep_scenes import CellBuilder
 from ._sweep_store import SweepStore, sweep_fingerprint
+from ._sweep_values import block_values, store_variables
 
 __all__ = ["SweepReport", "run_sweep"]
-
-#: Panel doublings tried on the host for a cell the batch's panels do not resolve.
-MAX_HOST_REFINEMENTS = 4
-_GRID = 513  # as jaxrod.check_structure
 
 
 @dataclasses.dataclass
@@ -78,251 +53,6 @@ class SweepReport:
     seconds: float
     quad_panels: int | None
     squarings: int | None
-
-
-def _cell_function(scheme, t, kappa_limit, tips):
-    """The per-cell computation (pure): `(scene, compare) -> dict` of numbers and arrays."""
-    from .. import simulate
-    from ..metrics import path_length
-
-    outputs = ("r", "theta", "tip")
-
-    def structure_min(scene, s):
-        rod = scene.rod
-        grid = jnp.concatenate([jnp.linspace(0.0, rod.length, _GRID).astype(s.dtype), s])
-        vals = [jax.vmap(f)(grid) for f in (rod.radius, rod.density, rod.bending_stiffness)]
-        vals = jnp.concatenate([jnp.broadcast_to(v, grid.shape) for v in vals])
-        return jnp.where(jnp.all(jnp.isfinite(vals)), jnp.min(vals), -jnp.inf)
-
-    def run(scene, s):
-        return simulate(
-            scene, scheme, s=s, t=t, outputs=outputs, throw=False, kappa_limit=kappa_limit
-        )
-
-    def cell(pair):
-        scene, compare = pair
-        dtype = jnp.result_type(float)
-        s = jnp.linspace(0.0, scene.rod.length, scene.settings.points + 1).astype(dtype)
-        res = run(scene, s)
-        theta = res.theta
-        out = {
-            "validity": res.validity,
-            "structure_min": structure_min(scene, s),
-            "tip_distance": path_length(res.tip),
-            "turning": jnp.max(jnp.max(theta, axis=1) - jnp.min(theta, axis=1)),
-            "r": res.r,
-            "theta": theta,
-        }
-        if tips:
-            out["tip"] = res.tip
-        if compare is not None:
-            rc = run(compare, s)
-            dist = jnp.sqrt(jnp.sum((res.r - rc.r) ** 2, axis=-1))
-            dist = jnp.where(jnp.isfinite(dist), dist, jnp.inf)
-            out["deviation"] = jnp.max(dist) / scene.rod.length
-            out["compare_validity"] = rc.validity
-            out["compare_structure_min"] = structure_min(compare, s)
-        return out
-
-    return cell
-
-
-def _member(tree, i):
-    return jax.tree.map(lambda x: x[i] if eqx.is_array(x) else x, tree)
-
-
-def _problems(validity, structure_min, label=""):
-    out = []
-    if not (np.isfinite(structure_min) and structure_min > 0):
-        out.append(
-            f"{label}the rod's structure is not positive and finite on [0, L]: min(R, rho, B) = "
-            f"{float(structure_min):.6g}"
-        )
-    out += [label + p for p in validity.problems()]
-    return out
-
-
-class _Runner:
-    """The compiled cell function of one sweep, and the host-side refinement of single cells."""
-
-    def __init__(self, scheme, t, kappa_limit, tips, chunk, devices):
-        from .._batch import ChunkedMap
-
-        self.scheme, self.t, self.kappa_limit, self.tips = scheme, t, kappa_limit, tips
-        self.batch = ChunkedMap(
-            _cell_function(scheme, t, kappa_limit, tips), chunk, devices=devices
-        )
-        self._single = {}
-
-    def single(self, panels):
-        if panels not in self._single:
-            scheme = self.scheme.with_quadrature(panels=panels)
-            self._single[panels] = eqx.filter_jit(
-                _cell_function(scheme, self.t, self.kappa_limit, self.tips)
-            )
-        return self._single[panels]
-
-    def refine(self, pair, panels):
-        """A cell run alone with doubled panels until its quadrature (and its comparison's) is
-        resolved, or `MAX_HOST_REFINEMENTS` doublings; returns (output, panels)."""
-        out, panels = None, int(panels)
-        for _ in range(MAX_HOST_REFINEMENTS):
-            panels *= 2
-            out = jax.tree.map(np.asarray, self.single(panels)(pair))
-            if all(_resolved(v) for v in _validities(out)):
-                break
-            if not all(bool(v.finite & v.ode_ok) for v in _validities(out)):
-                break
-        return out, panels
-
-
-_RUNNERS: dict = {}
-
-
-def _runner(scheme, t, kappa_limit, tips, chunk, devices):
-    """A `_Runner`, reused by later sweeps of the same rule in this process (no recompilation)."""
-    key = (repr(scheme), t.tobytes(), kappa_limit, tips, chunk, repr(devices))
-    if key not in _RUNNERS:
-        while len(_RUNNERS) >= 4:
-            _RUNNERS.pop(next(iter(_RUNNERS)))
-        _RUNNERS[key] = _Runner(scheme, t, kappa_limit, tips, chunk, devices)
-    return _RUNNERS[key]
-
-
-def _validities(out):
-    vs = [out["validity"]]
-    if "compare_validity" in out:
-        vs.append(out["compare_validity"])
-    return vs
-
-
-def _resolved(v) -> bool:
-    return bool(np.asarray(v.quad_error <= v.quad_tol))
-
-
-def _refinable(v) -> bool:
-    return (
-        not _resolved(v) and bool(np.asarray(v.finite & v.ode_ok)) and float(v.max_abs_theta) < 1e3
-    )
-
-
-def _variables(has_compare, tips, frames):
-    v = {
-        "valid": (bool, ()),
-        "model_ok": (bool, ()),
-        "max_abs_theta": ("f8", ()),
-        "max_abs_kappa": ("f8", ()),
-        "tip_distance": ("f8", ()),
-        "motion": ("<U8", ()),
-        "self_intersecting": (bool, ()),
-        "quad_panels": ("i4", ()),
-        "reason": (str, ()),
-    }
-    if has_compare:
-        v["deviation"] = ("f8", ())
-        v["compare_valid"] = (bool, ())
-    if tips:
-        v["tip"] = ("f8", (("t", frames), ("xy", 2)))
-    return v
-
-
-def _block_values(out, errors, panels, has_compare, tips):
-    """The store's variables for one block from the cell outputs (host side, NumPy)."""
-    from ..metrics import WHIP_TURNING, self_intersections
-
-    n = len(errors)
-    v = out["validity"]
-    ok = np.asarray(v.ok) & (np.asarray(out["structure_min"]) > 0)
-    ok &= np.isfinite(np.asarray(out["structure_min"]))
-    ok &= np.array([e is None for e in errors])
-    model_ok = ok & np.asarray(v.max_abs_kappa <= v.kappa_limit)
-    turning = np.asarray(out["turning"])
-    whip = turning >= WHIP_TURNING
-    crossing = np.zeros(n, bool)
-    for i in np.flatnonzero(ok & whip):
-        crossing[i] = bool(self_intersections(out["r"][i], out["theta"][i]))
-    vals = {
-        "valid": ok,
-        "model_ok": model_ok,
-        "max_abs_theta": np.asarray(v.max_abs_theta, float),
-        "max_abs_kappa": np.asarray(v.max_abs_kappa, float),
-        "tip_distance": np.where(ok, np.asarray(out["tip_distance"], float), np.nan),
-        "motion": np.where(ok, np.where(whip, "whipping", "waving"), ""),
-        "self_intersecting": crossing,
-        "quad_panels": np.asarray(panels, np.int32),
-    }
-    reasons = []
-    cok = np.ones(n, bool)
-    if has_compare:
-        cv = out["compare_validity"]
-        cmin = np.asarray(out["compare_structure_min"])
-        cok = np.asarray(cv.ok) & np.isfinite(cmin) & (cmin > 0)
-        vals["compare_valid"] = cok & np.array([e is None for e in errors])
-        vals["deviation"] = np.where(ok & cok, np.asarray(out["deviation"], float), np.nan)
-    for i in range(n):
-        if errors[i] is not None:
-            reasons.append(errors[i])
-            continue
-        why = []
-        if not model_ok[i] or (has_compare and not cok[i]):
-            why = _problems(_member(v, i), out["structure_min"][i])
-            if has_compare and not cok[i]:
-                cv_i = _member(out["compare_validity"], i)
-                why += _problems(cv_i, out["compare_structure_min"][i], "comparison rod: ")
-        reasons.append("; ".join(why))
-    vals["reason"] = np.asarray(reasons, dtype=object)
-    if tips:
-        vals["tip"] = np.where(ok[:, None, None], np.asarray(out["tip"], float), np.nan)
-    return vals
-
-
-def _choose_rule(builder, scheme, t, kappa_limit):
-    """(scheme with panels and squarings fixed, panels, squarings) from the probe cells and a pass
-    over every cell (prefix squarings)."""
-    from .. import simulate
-    from .._batch import ChunkedMap, squarings_needed
-
-    plan = builder.plan
-    panels = None
-    q = scheme.quadrature
-    if getattr(q, "panels", 0) is None:
-        found = []
-        for c in plan.probe_cells():
-            values = {k: v[0] for k, v in plan.values([c]).items()}
-            if builder.cell_error(values):
-                continue
-            try:
-                sp = builder.cell_spec(values)
-            except ValueError:
-                continue
-            scenes = [sp.build()]
-            if builder.has_compare:
-                scenes.append(builder._compare_spec(sp).build())
-            for sc in scenes:
-                res = simulate(
-                    sc, scheme, t=t, outputs=("r", "tip"), throw=False, kappa_limit=kappa_limit
-                )
-                found.append(int(res.validity.quad_panels))
-        panels = max(found) if found else 2
-        scheme = scheme.with_quadrature(panels=panels)
-    squarings = None
-    if scheme.name == "prefix" and scheme.solver is None and scheme.squarings is None:
-        local = jax.local_devices()[:1]
-        need = ChunkedMap(
-            lambda pair: tuple(squarings_needed(x) for x in pair if x is not None),
-            plan.chunk,
-            devices=local,
-        )
-        k = 0
-        for start in range(0, plan.n_cells, need.chunk_size):
-            cells = np.arange(start, min(plan.n_cells, start + need.chunk_size))
-            scenes, comps, _ = builder.scenes(cells)
-            for arr in need((scenes, comps)):
-                arr = np.asarray(arr)
-                k = max(k, int(np.max(np.where(np.isfinite(arr), arr, 24))))
-        squarings = k
-        scheme = dataclasses.replace(scheme, squarings=k)
-    return scheme, panels, squarings
 
 
 def run_sweep(
@@ -383,7 +113,7 @@ def run_sweep(
     solve = spec.solve
     scheme = as_scheme(solve["scheme"] if scheme is None else scheme)
     t = np.linspace(0.0, solve["t_end"], solve["frames"])
-    variables = _variables(builder.has_compare, tips, t.size)
+    variables = store_variables(builder.has_compare, tips, t.size)
     fingerprint = sweep_fingerprint(
         scene=spec.to_toml(),
         axes=plan.describe(),
@@ -398,7 +128,7 @@ def run_sweep(
     if process == 0:
         resume = SweepStore.prepare(out, fingerprint, force=force)
         if not resume:
-            rule, panels, squarings = _choose_rule(builder, scheme, t, kappa_limit)
+            rule, panels, squarings = choose_rule(builder, scheme, t, kappa_limit)
             coords = {"xy": (("xy",), np.array(["x", "y"]))}
             if tips:
                 coords["t"] = (("t",), t)
@@ -440,7 +170,7 @@ def run_sweep(
     if max_chunks is not None:
         steps = min(steps, max(int(max_chunks), 0))
     chunk = int(np.prod(plan.block_shape))
-    runner = _runner(rule, t, kappa_limit, tips, chunk, devices)
+    runner = runner_for(rule, t, kappa_limit, tips, chunk, devices)
     bar = _bar(plan, done, False if process != 0 else progress)
     skipped = sum(1 for j in range(plan.n_blocks) if j % processes == process and done[j])
     n_valid = n_invalid = n_rerun = computed = 0
@@ -454,12 +184,12 @@ def run_sweep(
                 continue
             panels = np.full(len(cells), int(rule.quadrature.panels or 0))
             for i in range(len(cells)):
-                if errors[i] is None and any(_refinable(_member(v, i)) for v in _validities(res)):
-                    one, p = runner.refine((_member(scenes, i), _member(comps, i)), panels[i])
+                if errors[i] is None and any(refinable(member(v, i)) for v in validities(res)):
+                    one, p = runner.refine((member(scenes, i), member(comps, i)), panels[i])
                     _put(res, i, one)
                     panels[i] = p
                     n_rerun += 1
-            vals = _block_values(res, errors, panels, builder.has_compare, tips)
+            vals = block_values(res, errors, panels, builder.has_compare, tips)
             store.write_block(j, vals)
             computed += 1
             n_valid += int(np.sum(vals["valid"]))

@@ -1,278 +1,33 @@
-r"""What a sweep is: axes over scene keys, the cells they make, the store's chunks, and the
-scenes of a chunk of cells.
+r"""The scenes of a set of cells of a sweep: `CellBuilder`.
 
-- An axis is `KEY=SPEC`: `KEY` any numeric key of the scene in `--set`'s dotted form
-  (`rod.youngs_modulus`, `drive.modes[0].gamma[2]`, `rod.radius.rate`), `SPEC` a list
-  `v1,v2,...`, `lin:a:b:n` (n values evenly from a to b) or `log:a:b:n` (geometric from a to b).
-  Axes form a cartesian product, or are zipped (`zip=True`: equal lengths, one dimension `cell`).
-- Cells are numbered in C order. The store's chunks (and the units of work) are blocks of
-  consecutive cells: whole trailing axes times a slice of one axis, so each block is one Zarr
-  chunk of every variable and a contiguous range of cell numbers.
-- `CellBuilder` makes the batched `jaxrod.Scene` (and comparison scene) of any set of cells
-  without re-reading the scene file per cell: each axis's effect on the scene's array leaves is
-  found from a few validated builds (the key's value lands in some leaf entries, affinely); the
-  cells are then patched in. Where the effect is not affine (or two axes interact), every cell
-  is built from its own validated scene instead. Each axis value is validated by the scene
-  reader once; a value it rejects makes its cells invalid, with the reader's message.
+`CellBuilder` makes the batched `jaxrod.Scene` (and comparison scene) of any set of cells
+without re-reading the scene file per cell: each axis's effect on the scene's array leaves is
+found from a few validated builds (the key's value lands in some leaf entries, affinely); the
+cells are then patched in. Where the effect is not affine (or two axes interact), every cell
+is built from its own validated scene instead. Each axis value is validated by the scene
+reader once; a value it rejects makes its cells invalid, with the reader's message.
 
 A key whose value changes the scene's structure (an integer such as `solve.points`, a string, a
 mode's `m`, `solve.t_end`: static fields that fix the compiled program) cannot vary within one
 vmapped batch: it is refused with `StructuralKeyError`, naming the key.
-
-Why this module is long: the axis grammar, the block layout and the scene patching (with its
-checks against validated builds) are one concept, the definition of a sweep's cells.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import itertools
-import math
 
 import jax
 import numpy as np
 
+from .._stack import structure_difference
 from ._keys import KeyPathError, get_key, set_key
 from ._scene_context import SceneError
 from ._scene_reader import scene_from_dict
 from ._scene_spec import SceneSpec
+from ._sweep_plan import StructuralKeyError, SweepError, SweepPlan
 
-__all__ = [
-    "Axis",
-    "SweepError",
-    "StructuralKeyError",
-    "SweepPlan",
-    "CellBuilder",
-    "parse_axis",
-    "parse_values",
-    "sweep_from_spec",
-]
-
-
-class SweepError(ValueError):
-    """A sweep that cannot run as asked (a bad axis, a bad `[sweep]` table, a bad store)."""
-
-
-class StructuralKeyError(SweepError):
-    """A swept key that changes the scene's structure, so its cells cannot share one vmap."""
-
-    def __init__(self, key: str, why: str):
-        self.key = key
-        super().__init__(
-            f"`{key}` cannot be swept in one batch: {why}. Cells that differ in a structural key "
-            "(an integer, a string, a mode's m, the solve settings) need separate sweeps; "
-            "numeric leaves of the scene (moduli, lengths, P, gamma/delta entries, family "
-            "parameters, base) can be swept."
-        )
-
-
-@dataclasses.dataclass(frozen=True)
-class Axis:
-    """One swept key and its values (floats)."""
-
-    key: str
-    values: tuple[float, ...]
-
-    def __len__(self):
-        return len(self.values)
-
-
-def parse_values(spec, key: str = "") -> tuple[float, ...]:
-    """`"1,2,3"`, `"lin:a:b:n"`, `"log:a:b:n"` (or a list of numbers) -> the values.
-
-    Example:
-        >>> parse_values("log:1:100:3")
-        (1.0, 10.0, 100.0)
-    """
-    where = f"axis `{key}`: " if key else ""
-    if isinstance(spec, (list, tuple)):
-        vals = []
-        for v in spec:
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise SweepError(f"{where}values must be numbers, got {v!r}")
-            vals.append(float(v))
-    elif isinstance(spec, str):
-        text = spec.strip()
-        kind = text.split(":", 1)[0].lower()
-        if kind in ("lin", "log"):
-            parts = text.split(":")
-            if len(parts) != 4:
-                raise SweepError(f"{where}`{kind}:a:b:n` needs a, b and n, got {text!r}")
-            try:
-                a, b, n = float(parts[1]), float(parts[2]), int(parts[3])
-            except ValueError as err:
-                raise SweepError(
-                    f"{where}`{kind}:a:b:n` needs numbers a, b and an integer n, got {text!r}"
-                ) from err
-            if n < 1:
-                raise SweepError(f"{where}n must be >= 1, got {n}")
-            if kind == "log":
-                if not (a > 0 and b > 0):
-                    raise SweepError(f"{where}`log:a:b:n` needs a, b > 0, got {a!r}, {b!r}")
-                vals = list(np.geomspace(a, b, n))
-            else:
-                vals = list(np.linspace(a, b, n))
-        else:
-            try:
-                vals = [float(x) for x in text.split(",") if x.strip()]
-            except ValueError as err:
-                raise SweepError(
-                    f"{where}SPEC must be v1,v2,..., lin:a:b:n or log:a:b:n, got {text!r}"
-                ) from err
-    else:
-        raise SweepError(f"{where}SPEC must be a string or a list of numbers, got {spec!r}")
-    if not vals:
-        raise SweepError(f"{where}no values")
-    if not all(math.isfinite(v) for v in vals):
-        raise SweepError(f"{where}values must be finite, got {vals!r}")
-    return tuple(float(v) for v in vals)
-
-
-def parse_axis(text: str) -> Axis:
-    """`"KEY=SPEC"` -> an `Axis`.
-
-    Example:
-        >>> parse_axis("drive.P=lin:1:2:3")
-        Axis(key='drive.P', values=(1.0, 1.5, 2.0))
-    """
-    if not isinstance(text, str) or "=" not in text:
-        raise SweepError(
-            f"an axis must look like KEY=SPEC (e.g. drive.P=lin:0.5:2:16), got {text!r}"
-        )
-    key, spec = text.split("=", 1)
-    key = key.strip()
-    return Axis(key, parse_values(spec, key))
-
-
-def sweep_from_spec(spec: SceneSpec) -> tuple[list[Axis], bool]:
-    """The axes and the zip flag of a scene's `[sweep]` table (empty if it has none).
-
-    The table: `zip = false` and `[sweep.axes]` with `"KEY" = "SPEC"` or `"KEY" = [v1, ...]`
-    entries, in order.
-    """
-    table = spec.data.get("sweep")
-    if not table:
-        return [], False
-    axes_table = table.get("axes", {})
-    if not isinstance(axes_table, dict):
-        raise SweepError(f"{spec.source}: `sweep.axes` must be a table of KEY = SPEC entries")
-    zipped = table.get("zip", False)
-    if not isinstance(zipped, bool):
-        raise SweepError(f"{spec.source}: `sweep.zip` must be true or false, got {zipped!r}")
-    return [Axis(k, parse_values(v, k)) for k, v in axes_table.items()], zipped
-
-
-# --------------------------------------------------------------------------------------------------
-# Cells and blocks
-# --------------------------------------------------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class SweepPlan:
-    """The cells of a sweep and their blocks.
-
-    Attributes:
-        axes: the axes, in order.
-        zip: zipped axes (one dimension `cell`) instead of their cartesian product.
-        chunk: the most cells in one block.
-    """
-
-    axes: tuple[Axis, ...]
-    zip: bool = False
-    chunk: int = 256
-
-    def __post_init__(self):
-        if not self.axes:
-            raise SweepError("a sweep needs at least one axis (--axis KEY=SPEC or [sweep.axes])")
-        keys = [a.key for a in self.axes]
-        if len(set(keys)) != len(keys):
-            raise SweepError(f"an axis key appears twice: {keys!r}")
-        if self.zip and len({len(a) for a in self.axes}) != 1:
-            lengths = {a.key: len(a) for a in self.axes}
-            raise SweepError(f"zipped axes must have equal lengths, got {lengths}")
-        if isinstance(self.chunk, bool) or not isinstance(self.chunk, int) or self.chunk < 1:
-            raise SweepError(f"`chunk` must be a positive integer, got {self.chunk!r}")
-
-    @property
-    def dims(self) -> tuple[str, ...]:
-        return ("cell",) if self.zip else tuple(a.key for a in self.axes)
-
-    @property
-    def shape(self) -> tuple[int, ...]:
-        return (len(self.axes[0]),) if self.zip else tuple(len(a) for a in self.axes)
-
-    @property
-    def n_cells(self) -> int:
-        return int(np.prod(self.shape))
-
-    def values(self, cells) -> dict[str, np.ndarray]:
-        """Each key's value at the cells (flat C-order indices)."""
-        cells = np.asarray(cells, dtype=int)
-        if self.zip:
-            return {a.key: np.asarray(a.values)[cells] for a in self.axes}
-        index = np.unravel_index(cells, self.shape)
-        return {a.key: np.asarray(a.values)[i] for a, i in zip(self.axes, index, strict=True)}
-
-    # -- blocks: (1, ..., 1, c, n_{k+1}, ..., n_d)
-    @property
-    def block_axis(self) -> int:
-        shape = self.shape
-        for k in range(len(shape)):
-            if int(np.prod(shape[k + 1 :])) <= self.chunk:
-                return k
-        return len(shape) - 1
-
-    @property
-    def block_shape(self) -> tuple[int, ...]:
-        shape, k = self.shape, self.block_axis
-        trailing = int(np.prod(shape[k + 1 :]))
-        c = max(1, min(shape[k], self.chunk // trailing))
-        return (1,) * k + (c,) + tuple(shape[k + 1 :])
-
-    @property
-    def n_blocks(self) -> int:
-        return int(
-            np.prod([math.ceil(n / c) for n, c in zip(self.shape, self.block_shape, strict=True)])
-        )
-
-    def block_slices(self, j: int) -> tuple[slice, ...]:
-        """Block `j`'s slices of the store's cell dimensions."""
-        counts = [math.ceil(n / c) for n, c in zip(self.shape, self.block_shape, strict=True)]
-        idx = np.unravel_index(int(j), counts)
-        return tuple(
-            slice(int(i) * c, min(int(i) * c + c, n))
-            for i, c, n in zip(idx, self.block_shape, self.shape, strict=True)
-        )
-
-    def block_cells(self, j: int) -> np.ndarray:
-        """The flat cell numbers of block `j` (consecutive)."""
-        sl = self.block_slices(j)
-        grids = np.meshgrid(*[np.arange(s.start, s.stop) for s in sl], indexing="ij")
-        return np.ravel_multi_index([g.ravel() for g in grids], self.shape)
-
-    def probe_cells(self, limit: int = 8) -> list[int]:
-        """Cells probed for the quadrature panels: the corners of the grid (at most `limit`) and
-        the centre."""
-        shape = self.shape
-        corners = itertools.product(*[sorted({0, n - 1}) for n in shape])
-        cells = [int(np.ravel_multi_index(c, shape)) for c in itertools.islice(corners, limit)]
-        cells.append(int(np.ravel_multi_index([n // 2 for n in shape], shape)))
-        return sorted(set(cells))
-
-    def describe(self) -> list[dict]:
-        return [{"key": a.key, "values": list(a.values)} for a in self.axes]
-
-
-def process_blocks(n_blocks: int, process: int, processes: int, done) -> list[int]:
-    """The unfinished blocks process `process` of `processes` computes and writes: every block
-    `j` with `j % processes == process` that is not `done`."""
-    return [j for j in range(n_blocks) if j % processes == process and not bool(done[j])]
-
-
-# --------------------------------------------------------------------------------------------------
-# The scenes of a set of cells
-# --------------------------------------------------------------------------------------------------
+__all__ = ["CellBuilder"]
 
 
 def _leaves(scene):
@@ -358,7 +113,7 @@ class CellBuilder:
             self.reference_values[axis.key] = good[0]
         self.reference_spec = _with_values(spec, self.reference_values)
         self.reference = self.reference_spec.build()
-        self.reference_compare = self._compare_spec(self.reference_spec)
+        self.reference_compare = self.compare_spec(self.reference_spec)
         ref_leaves, self.treedef = _leaves(self.reference)
         cmp_leaves, self.compare_treedef = (None, None)
         if self.reference_compare is not None:
@@ -372,7 +127,7 @@ class CellBuilder:
             self.compare_patch = _Patch(cmp_leaves, cmp_maps)
         self._verify_patches()
 
-    def _compare_spec(self, spec):
+    def compare_spec(self, spec):
         if not self.has_compare:
             return None
         return spec.comparison(self.compare, self.compare_value)
@@ -395,13 +150,13 @@ class CellBuilder:
             sc = sp.build()
             leaves, treedef = _leaves(sc)
             if treedef != self.treedef:
-                from .._batch import _difference
-
-                why = _difference(self.reference, sc, "") or "the scene's structure changes"
+                why = (
+                    structure_difference(self.reference, sc, "") or "the scene's structure changes"
+                )
                 raise StructuralKeyError(axis.key, why)
             scenes.append(leaves)
             if cmp_leaves is not None:
-                c = self._compare_spec(sp)
+                c = self.compare_spec(sp)
                 cl, ctd = _leaves(c.build())
                 comps.append(cl if ctd == self.compare_treedef else None)
         maps = _affine(probes, scenes, ref_leaves)
@@ -426,7 +181,7 @@ class CellBuilder:
                 self.patch = None
             if self.compare_patch is not None and not _close(
                 self.compare_patch.leaves({k: v[i : i + 1] for k, v in values.items()}),
-                _leaves(self._compare_spec(sp).build())[0],
+                _leaves(self.compare_spec(sp).build())[0],
             ):
                 self.compare_patch = None
 
@@ -455,7 +210,7 @@ class CellBuilder:
                         sp = _with_values(self.spec, {k: v[i] for k, v in values.items()})
                         sc = _leaves(sp.build())[0]
                         if self.has_compare:
-                            cmp = _leaves(self._compare_spec(sp).build())[0]
+                            cmp = _leaves(self.compare_spec(sp).build())[0]
                     except (SceneError, KeyPathError, ValueError) as err:
                         errors[i] = str(err)
                 rows.append(sc)

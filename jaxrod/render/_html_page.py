@@ -1,26 +1,16 @@
-r"""Self-contained HTML pages: a rod viewer on a `<canvas>`, line plots, tables, sweep heat maps.
+r"""`HtmlPage`: a self-contained HTML page built from blocks, in order.
 
 One file, nothing to install: the JavaScript and CSS (`jaxrod/render/html/`, package data) are
-inlined, and the arrays are embedded in the page, compactly. An array is stored either as 16-bit
-codes $q$ of $x = \text{lo} + \text{step}\cdot q$ (when that step is within the precision asked
-for; the code 65535 marks NaN/inf), as second differences along its last axis modulo $2^{16}$
-(exact, and nearly all zeros for a smooth centre-line), or as float32; then zlib-compressed and
-base64-encoded. The page decodes them with the browser's `DecompressionStream`.
-
-`HtmlPage` builds a page from blocks; `write_run_html` is the page of one run (the
-`jaxrod simulate --html` / `jaxrod view` viewer) and `write_sweep_html` the page of a 2-D sweep.
-The page's `window.jaxrodViewer` (the first rod viewer) has `frames` (the number of frames),
-`frame` (the current one), `setFrame(k)`, `play()`, `pause()`, `positions(k)`, `t`, `s`,
-`worldToPixel(x, y)`, `view` and `plotRect`, for scripting and tests.
+inlined, and the arrays of the interactive blocks (a rod viewer on a `<canvas>`, line plots,
+sweep heat maps) are embedded in the page, compactly (`jaxrod.render.encode_array`). Text
+blocks, tables and the validity banner (`validity_status`) are plain HTML.
 """
 
 from __future__ import annotations
 
-import base64
 import html
 import json
 import math
-import zlib
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
@@ -29,81 +19,16 @@ import numpy as np
 
 from ._animate import Frames
 from ._draw import display_half_width, view_limits
+from ._html_encoding import encode_array
 
-__all__ = [
-    "HtmlPage",
-    "encode_array",
-    "decode_array",
-    "validity_status",
-    "validity_text",
-    "run_html",
-    "write_run_html",
-    "sweep_html",
-    "write_sweep_html",
-]
+__all__ = ["HtmlPage", "validity_status", "write_html", "FORMAT"]
 
 FORMAT = "jaxrod-html/1"
 _SCRIPTS = ("decode.js", "viewer.js", "charts.js", "page.js")
-_Q_NAN = 0xFFFF
-_Q_MAX = _Q_NAN - 1
 
 
 def _asset(name: str) -> str:
     return resources.files("jaxrod.render").joinpath("html", name).read_text(encoding="utf-8")
-
-
-def encode_array(x, *, quantum: float | None = None) -> dict:
-    r"""An array as the page stores it (see the module docstring).
-
-    Args:
-        x: any real array.
-        quantum: the largest acceptable rounding step. When the finite values span a range that
-            16-bit codes resolve to within `quantum`, they are stored so (the error is at most
-            `step / 2 <= quantum / 2`); otherwise, or with `quantum=None`, as float32.
-
-    Returns:
-        A JSON-ready dict: `shape`, `enc` (`"q16"` or `"f32"`), `z` (zlib), `b64`, and for q16
-        `lo` and `step`.
-
-    Example:
-        >>> spec = encode_array([0.0, 0.5, 1.0, float("nan")], quantum=1e-3)
-        >>> spec["enc"], spec["shape"], spec["step"] == 1 / 65534
-        ('q16', [4], True)
-    """
-    x = np.asarray(x, dtype=np.float64)
-    shape = list(x.shape)
-    finite = np.isfinite(x)
-    spec: dict = {"shape": shape, "z": True}
-    if quantum is not None and finite.any():
-        lo, hi = float(x[finite].min()), float(x[finite].max())
-        step = (hi - lo) / _Q_MAX if hi > lo else float(quantum)
-        if step <= quantum and step > 0:
-            q = np.where(finite, np.rint((np.where(finite, x, lo) - lo) / step), _Q_NAN)
-            d = q.astype(np.uint16).reshape(-1, shape[-1] if shape else 1)
-            for _ in range(2):  # second differences along the last axis, modulo 2^16
-                d = np.concatenate([d[:, :1], np.diff(d, axis=1)], axis=1)
-            raw = d.astype("<u2").tobytes()
-            spec.update(enc="q16", lo=lo, step=step)
-            spec["b64"] = base64.b64encode(zlib.compress(raw, 9)).decode("ascii")
-            return spec
-    raw = x.astype("<f4").tobytes()
-    spec.update(enc="f32", b64=base64.b64encode(zlib.compress(raw, 9)).decode("ascii"))
-    return spec
-
-
-def decode_array(spec: Mapping) -> np.ndarray:
-    """The inverse of `encode_array` (what the page computes), for tests and tools."""
-    raw = base64.b64decode(spec["b64"])
-    if spec.get("z"):
-        raw = zlib.decompress(raw)
-    shape = tuple(spec["shape"])
-    if spec["enc"] == "f32":
-        return np.frombuffer(raw, "<f4").astype(np.float64).reshape(shape)
-    d = np.frombuffer(raw, "<u2").reshape(-1, shape[-1] if shape else 1)
-    for _ in range(2):
-        d = np.cumsum(d, axis=1, dtype=np.uint16)
-    out = np.where(d == _Q_NAN, np.nan, spec["lo"] + spec["step"] * d.astype(np.float64))
-    return out.reshape(shape)
 
 
 def validity_status(validity: Mapping | None) -> str:
@@ -121,6 +46,11 @@ _BANNER = {
     "model-invalid": "NUMERICS VALID, OUTSIDE THE SMALL-CURVATURE MODEL",
     "invalid": "INVALID RESULT: these numbers cannot be trusted",
 }
+
+
+def _check_status(status: str) -> None:
+    if status not in _BANNER:
+        raise ValueError(f"`status` must be one of {tuple(_BANNER)}, got {status!r}.")
 
 
 def _esc(x) -> str:
@@ -171,8 +101,7 @@ class HtmlPage:
 
     def banner(self, status: str, problems: Sequence[str] = (), *, label: str | None = None):
         """The validity banner: `status` from `validity_status` (invalid is red)."""
-        if status not in _BANNER:
-            raise ValueError(f"`status` must be one of {tuple(_BANNER)}, got {status!r}.")
+        _check_status(status)
         text = (label + ": " if label else "") + _BANNER[status]
         items = "".join(f"<li>{_esc(p)}</li>" for p in problems)
         self._parts.append(
@@ -254,8 +183,7 @@ class HtmlPage:
         f = frames
         T, N = f.r.shape[:2]
         L = float(f.length)
-        if status not in _BANNER:
-            raise ValueError(f"`status` must be one of {tuple(_BANNER)}, got {status!r}.")
+        _check_status(status)
         if not fps > 0:
             raise ValueError(f"`fps` must be positive, got {fps!r}.")
         for name, a in (("theta", theta), ("kappa", kappa)):
@@ -376,120 +304,22 @@ class HtmlPage:
 
     def write(self, path) -> Path:
         """Write the page to `path` (atomically). Returns the path."""
-        from ..io import atomic_write_text
+        return write_html(path, self.html())
 
-        path = Path(path)
-        atomic_write_text(path, self.html())
-        return path
+
+def write_html(path, text: str) -> Path:
+    """Write a page's text to `path` (atomically). Returns the path."""
+    from ..io import atomic_write_text
+
+    path = Path(path)
+    atomic_write_text(path, text)
+    return path
 
 
 def _cumulative_path_length(tip) -> np.ndarray:
     from ..metrics import cumulative_path_length
 
     return np.asarray(cumulative_path_length(np.asarray(tip, dtype=float)))
-
-
-def run_html(
-    frames: Frames,
-    *,
-    theta=None,
-    kappa=None,
-    validity: Mapping | None = None,
-    report: str | None = None,
-    name: str = "run",
-    scheme: str | None = None,
-    amplitude: str | None = None,
-    source: str | None = None,
-    metrics: str | None = None,
-    compare_validity: Mapping | None = None,
-    compare_name: str | None = None,
-    fps: float = 13.0,
-) -> str:
-    """The viewer page of one run, as a string (see `write_run_html`)."""
-    T, N = frames.r.shape[:2]
-    status = validity_status(validity)
-    compare_status = validity_status(compare_validity) if compare_validity is not None else None
-    page = HtmlPage(name)
-    info = {"scene": name}
-    if source and source != name:
-        info["source"] = source
-    info.update(
-        {
-            "scheme": scheme or "?",
-            "amplitude": amplitude or "?",
-            "points x frames": f"{N} x {T}",
-            "t": f"[{float(frames.t[0]):.4g}, {float(frames.t[-1]):.4g}]",
-            "L": f"{float(frames.length):.6g}",
-        }
-    )
-    page.meta(info)
-    problems = list((validity or {}).get("problems", ()))
-    page.banner(status, problems)
-    if compare_status is not None:
-        page.banner(
-            compare_status,
-            list(compare_validity.get("problems", ())),
-            label=f"comparison rod ({compare_name or 'compare'})",
-        )
-    worst = "invalid" if "invalid" in (status, compare_status) else status
-    page.rod(frames, theta=theta, kappa=kappa, status=worst, fps=fps)
-    if report is None and validity is not None:
-        report = validity_text(validity)
-    if report:
-        page.preformatted(report, summary="validity report")
-    if metrics:
-        page.preformatted(metrics, summary="metrics")
-    return page.html()
-
-
-def write_run_html(path, frames: Frames, **kwargs) -> Path:
-    r"""Write the viewer of one run: a header (scene name, scheme, amplitude, the validity report;
-    an invalid result in red), the animated rod and the metrics, in one self-contained HTML file.
-
-    Args:
-        path: the `.html` file to write.
-        frames: the arrays to draw (`jaxrod.render.Frames`; `jaxrod.pipeline.frames_for_render`
-            makes them from a run).
-        **kwargs: `theta`, `kappa` ((T, N), shown on hover), `validity` (a `Validity.as_dict()`:
-            `ok`, `model_ok`, `problems`, ...), `report` (its text; default made from
-            `validity`), `name`, `scheme`, `amplitude`, `source`, `metrics` (text),
-            `compare_validity`, `compare_name`, `fps`.
-
-    Returns:
-        The path written.
-
-    Example:
-        >>> import numpy as np, tempfile, os
-        >>> t, s = np.linspace(0, 1, 4), np.linspace(0, 2, 5)
-        >>> r = np.stack([np.broadcast_to(s, (4, 5)), np.zeros((4, 5))], -1)
-        >>> out = os.path.join(tempfile.mkdtemp(), "run.html")
-        >>> p = write_run_html(out, Frames(t, s, r), validity={"ok": True, "model_ok": True})
-        >>> "window.jaxrodViewer" in p.read_text()
-        True
-    """
-    from ..io import atomic_write_text
-
-    path = Path(path)
-    atomic_write_text(path, run_html(frames, **kwargs))
-    return path
-
-
-def validity_text(v: Mapping) -> str:
-    """A validity report from a `Validity.as_dict()` mapping (for runs read back from an npz)."""
-    status = validity_status(v)
-    word = {"valid": "valid", "model-invalid": "numerics ok, MODEL INVALID", "invalid": "INVALID"}
-    lines = [f"validity: {word[status]}"]
-    keys = [k for k in v if k not in ("ok", "model_ok", "problems")]
-    for k in keys:
-        val = v[k]
-        lines.append(f"  {k} = {val:.4g}" if isinstance(val, float) else f"  {k} = {val}")
-    lines += [f"  problem: {p}" for p in v.get("problems", ())]
-    return "\n".join(lines)
-
-
-# --------------------------------------------------------------------------------------------------
-# Sweeps
-# --------------------------------------------------------------------------------------------------
 
 
 def _sweep_spec(axes, variables, valid, reasons, tip_paths) -> dict:
@@ -534,63 +364,3 @@ def _sweep_spec(axes, variables, valid, reasons, tip_paths) -> dict:
         spec["tips"] = encode_array(tips)
         spec["tip_frames"] = int(tips.shape[2])
     return spec
-
-
-def sweep_html(
-    axes,
-    variables: Mapping[str, object],
-    valid,
-    reasons=None,
-    tip_paths=None,
-    *,
-    title: str = "sweep",
-    notes: Sequence[str] = (),
-) -> str:
-    """The page of a 2-D sweep: clickable heat maps (see `write_sweep_html`)."""
-    page = HtmlPage(title)
-    valid_arr = np.asarray(valid, dtype=bool)
-    n_bad = int((~valid_arr).sum())
-    page.meta(
-        {
-            "axes": " x ".join(f"{a[0]} ({len(a[1])})" for a in axes),
-            "cells": int(valid_arr.size),
-            "invalid cells": n_bad,
-        }
-    )
-    for n in notes:
-        page.paragraph(n, cls="jr-note")
-    page.sweep(axes, variables, valid, reasons, tip_paths)
-    return page.html()
-
-
-def write_sweep_html(path, axes, variables, valid, reasons=None, tip_paths=None, **kw) -> Path:
-    """Write clickable heat maps of a 2-D parameter sweep: one map per variable (chosen from a
-    list), invalid cells crossed out in red; clicking a cell shows its parameters, values,
-    validity (with the reason) and tip path.
-
-    Args:
-        path: the `.html` file to write.
-        axes: two `(name, values)` pairs; `variables[name][i, j]` belongs to `axes[0]` value i
-            (rows, drawn upwards) and `axes[1]` value j (columns).
-        variables: name -> (n0, n1) array (e.g. tip distance, max deviation).
-        valid: (n0, n1) bool.
-        reasons: (n0, n1) strings: why a cell is invalid (or notes for valid ones).
-        tip_paths: optional (n0, n1, T, 2) tip positions per cell.
-        **kw: `title`, `notes` (paragraphs under the header).
-
-    Returns:
-        The path written.
-
-    Example:
-        >>> import numpy as np, tempfile, os
-        >>> out = os.path.join(tempfile.mkdtemp(), "sweep.html")
-        >>> p = write_sweep_html(out, [("E", [1, 2]), ("P", [1, 2, 3])],
-        ...                      {"tip distance": np.ones((2, 3))}, np.ones((2, 3), bool))
-        >>> "window.jaxrodSweep" in p.read_text()
-        True
-    """
-    from ..io import atomic_write_text
-
-    path = Path(path)
-    atomic_write_text(path, sweep_html(axes, variables, valid, reasons, tip_paths, **kw))
-    return path
