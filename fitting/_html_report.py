@@ -75,9 +75,8 @@ def parameter_rows(fitted: dict) -> list[tuple[str, str, str, str]]:
 
 
 def _fitted_run(res: FitResult, spec):
-    """The fitted scene simulated at the target's frames, VIEWER_POINTS points (data units)."""
-    from ._report import base_angle_supported
-
+    """The fitted scene simulated at the target's frames, VIEWER_POINTS points (data units; the
+    fitted base angle is the scene's `[solve] base_angle`)."""
     scene = spec.build()
     L = res.problem.length
     s = np.linspace(0.0, L, VIEWER_POINTS)
@@ -85,12 +84,6 @@ def _fitted_run(res: FitResult, spec):
         scene, s=s, t=res.target.t, outputs=("r", "theta", "kappa", "tip"), throw=False
     )
     r, theta = np.asarray(sim.r), np.asarray(sim.theta)
-    angle = res.base_angle
-    if not base_angle_supported() and angle:  # fit.toml cannot hold the rotation: apply it here
-        c, sn = math.cos(angle), math.sin(angle)
-        base = np.asarray(scene.base)
-        r = base + (r - base) @ np.array([[c, -sn], [sn, c]]).T
-        theta = theta + angle
     return scene, sim, s, r, theta, np.asarray(sim.kappa)
 
 
