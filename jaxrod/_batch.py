@@ -228,8 +228,7 @@ def simulate_batch(
         >>> batch.tip.shape, [bool(ok) for ok in batch.ok]
         ((3, 5, 2), [True, True, True])
     """
-    from ._options import AMPLITUDES, check_choice
-    from ._simulate import as_scheme, simulate
+    from ._simulate import resolve_options, simulate
 
     if not isinstance(scenes, Scene):
         scenes = stack_scenes(scenes)
@@ -238,13 +237,7 @@ def simulate_batch(
         raise ValueError(f"`refine` must be 'host' or 'mark', got {refine!r}.")
     check_chunk_size(chunk_size)
     settings = scenes.settings
-    scheme = as_scheme(settings.scheme if scheme is None else scheme)
-    amplitude = check_choice(
-        settings.amplitude if amplitude is None else amplitude, "amplitude", AMPLITUDES
-    )
-    if isinstance(outputs, str):
-        outputs = (outputs,)
-    outputs = tuple(dict.fromkeys(outputs))
+    scheme, amplitude, outputs = resolve_options(settings, scheme, amplitude, outputs)
     if t is None:
         t = np.linspace(0.0, settings.t_end, settings.frames)
     t = np.asarray(t, dtype=float)

@@ -81,6 +81,22 @@ def as_scheme(scheme) -> AbstractScheme:
     return Prefix()
 
 
+def resolve_options(settings, scheme, amplitude, outputs):
+    """`(scheme object, amplitude, outputs tuple)` from a call's options and the scene's settings
+    (what `simulate` and `simulate_batch` both accept), each checked."""
+    scheme = as_scheme(settings.scheme if scheme is None else scheme)
+    amplitude = check_choice(
+        settings.amplitude if amplitude is None else amplitude, "amplitude", AMPLITUDES
+    )
+    if isinstance(outputs, str):
+        outputs = (outputs,)
+    outputs = tuple(dict.fromkeys(outputs))
+    bad = [o for o in outputs if o not in OUTPUTS]
+    if bad or not outputs:
+        raise ValueError(f"`outputs` must be a non-empty subset of {OUTPUTS}, got {outputs!r}.")
+    return scheme, amplitude, outputs
+
+
 def _as_points(x, name, minimum):
     """Host-side checks of a concrete `s` or `t`; shape checks only for a traced one."""
     if not _is_concrete(x):
@@ -170,16 +186,7 @@ def simulate(
     if not isinstance(scene, Scene):
         raise ValueError(f"`scene` must be a jaxrod.Scene, got {type(scene).__name__}.")
     settings = scene.settings
-    scheme = as_scheme(settings.scheme if scheme is None else scheme)
-    amplitude = check_choice(
-        settings.amplitude if amplitude is None else amplitude, "amplitude", AMPLITUDES
-    )
-    if isinstance(outputs, str):
-        outputs = (outputs,)
-    outputs = tuple(dict.fromkeys(outputs))
-    bad = [o for o in outputs if o not in OUTPUTS]
-    if bad or not outputs:
-        raise ValueError(f"`outputs` must be a non-empty subset of {OUTPUTS}, got {outputs!r}.")
+    scheme, amplitude, outputs = resolve_options(settings, scheme, amplitude, outputs)
     if isinstance(kappa_limit, bool) or not isinstance(kappa_limit, (int, float)):
         raise ValueError(f"`kappa_limit` must be a positive number, got {kappa_limit!r}.")
     if not (math.isfinite(kappa_limit) and kappa_limit > 0):

@@ -181,14 +181,14 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def html_store(store_path: str, html: str) -> str:
-    """The clickable heat maps of a finished sweep store (first two dimensions, others at 0)."""
+def _store_maps(store_path: str) -> dict:
+    """A finished sweep store's variables over its first two dimensions (others at index 0):
+    `axes` (two `(key, values)`, rows then columns; one row for a zipped or one-axis sweep),
+    `variables`, `valid`, `reasons`, `tips` (None without `--tips`), `note`, `title`."""
     import json
 
     import numpy as np
     import zarr
-
-    from jaxrod.render import write_sweep_html
 
     g = zarr.open_group(store_path, mode="r")
     attrs = dict(g.attrs)
@@ -196,91 +196,82 @@ def html_store(store_path: str, html: str) -> str:
     if isinstance(axes, str):
         axes = json.loads(axes)
     valid = np.asarray(g["valid"][...])
-    zipped = bool(attrs.get("zip")) or valid.ndim == 1
-    index = (slice(None),) if zipped else (slice(None),) * 2 + (0,) * max(0, valid.ndim - 2)
+    one_row = bool(attrs.get("zip")) or valid.ndim == 1
+    index = (slice(None),) if one_row else (slice(None),) * 2 + (0,) * max(0, valid.ndim - 2)
 
     def grid(x):
         x = np.asarray(x)[index]
-        return x[None] if zipped else x
+        return x[None] if one_row else x
 
     names = ["tip_distance", "max_abs_theta", "max_abs_kappa"]
     names += ["deviation"] if "deviation" in g else []
     variables = {name: grid(np.asarray(g[name][...], dtype=float)) for name in names}
     variables["whipping"] = grid((np.asarray(g["motion"][...]) == "whipping").astype(float))
-    reasons = grid(np.asarray(g["reason"][...]).astype(object)) if "reason" in g else None
-    tips = grid(np.asarray(g["tip"][...], dtype=float)) if "tip" in g else None
-    if zipped:
-        pair = [("", [0]), (" / ".join(a["key"] for a in axes), list(range(valid.shape[0])))]
+    variables["self_intersecting"] = grid(np.asarray(g["self_intersecting"][...], dtype=float))
+    if one_row:
+        key = " / ".join(a["key"] for a in axes) + (" (zipped axes)" if len(axes) > 1 else "")
+        pair = [
+            ("", [0.0]),
+            (key, axes[0]["values"] if len(axes) == 1 else list(range(len(valid)))),
+        ]
     else:
         pair = [(a["key"], a["values"]) for a in axes[:2]]
-    notes = []
-    if not zipped and valid.ndim > 2:
-        notes.append(
-            "shown at " + ", ".join(f"{a['key']} = {a['values'][0]:g}" for a in axes[2:])
-        )
-    notes.append(f"store: {store_path}")
-    return str(
-        write_sweep_html(
-            html, pair, variables, grid(valid), reasons, tips, title="sweep", notes=notes
-        )
+    note = ""
+    if not one_row and valid.ndim > 2:
+        note = "shown at " + ", ".join(f"{a['key']} = {a['values'][0]:g}" for a in axes[2:])
+    title = attrs.get("scene_toml", "").split("\n")[1:2]
+    title = title[0].replace("name = ", "").strip('"') if title else "sweep"
+    return dict(
+        axes=pair,
+        variables=variables,
+        valid=grid(valid),
+        reasons=grid(np.asarray(g["reason"][...]).astype(object)) if "reason" in g else None,
+        tips=grid(np.asarray(g["tip"][...], dtype=float)) if "tip" in g else None,
+        note=note,
+        title=title,
     )
+
+
+def html_store(store_path: str, html: str) -> str:
+    """The clickable heat maps of a finished sweep store (first two dimensions, others at 0)."""
+    from jaxrod.render import write_sweep_html
+
+    m = _store_maps(store_path)
+    notes = ([m["note"]] if m["note"] else []) + [f"store: {store_path}"]
+    page = write_sweep_html(
+        html,
+        m["axes"],
+        m["variables"],
+        m["valid"],
+        m["reasons"],
+        m["tips"],
+        title=f"sweep of {m['title']}",
+        notes=notes,
+    )
+    return str(page)
 
 
 def plot_store(store_path: str, png: str) -> str:
     """Heat maps of a finished sweep store over its first two dimensions (others at index 0)."""
-    import json
-
     import numpy as np
-    import zarr
 
     from jaxrod.render import render_sweep_maps
 
-    g = zarr.open_group(store_path, mode="r")
-    attrs = dict(g.attrs)
-    axes = attrs["axes"]
-    if isinstance(axes, str):
-        axes = json.loads(axes)
-    zipped = bool(attrs.get("zip"))
-    valid = np.asarray(g["valid"][...])
-    names = ["max_abs_theta", "max_abs_kappa", "tip_distance"]
-    names += ["deviation"] if "deviation" in g else []
-    variables = {}
-    for name in names:
-        variables[name] = np.asarray(g[name][...], dtype=float)
-    variables["whipping"] = (np.asarray(g["motion"][...]) == "whipping").astype(float)
-    variables["self_intersecting"] = np.asarray(g["self_intersecting"][...], dtype=float)
-    note = ""
-    if zipped:
-        x = np.asarray(axes[0]["values"])
-        xlabel, ylabel, y = axes[0]["key"] + " (zipped axes)", "", np.zeros(1)
-        variables = {k: v[None, :] for k, v in variables.items()}
-        valid = valid[None, :]
-    else:
-        index = (slice(None),) * min(2, valid.ndim) + (0,) * max(0, valid.ndim - 2)
-        if valid.ndim > 2:
-            note = " (" + ", ".join(f"{a['key']} = {a['values'][0]:g}" for a in axes[2:]) + ")"
-        valid = valid[index]
-        variables = {k: v[index] for k, v in variables.items()}
-        if valid.ndim == 1:
-            x, y = np.asarray(axes[0]["values"]), np.zeros(1)
-            xlabel, ylabel = axes[0]["key"], ""
-            variables = {k: v[None, :] for k, v in variables.items()}
-            valid = valid[None, :]
-        else:  # rows: the first axis, columns: the second
-            y, x = np.asarray(axes[0]["values"]), np.asarray(axes[1]["values"])
-            ylabel, xlabel = axes[0]["key"], axes[1]["key"]
+    m = _store_maps(store_path)
+    valid = m["valid"]
+    variables = dict(m["variables"])
     for k in ("tip_distance", "deviation"):
         if k in variables:
             variables[k] = np.where(valid, variables[k], np.nan)
-    title = attrs.get("scene_toml", "").split("\n")[1:2]
-    title = (title[0].replace("name = ", "").strip('"') if title else "sweep") + note
+    (ylabel, y), (xlabel, x) = m["axes"]
+    note = f" ({m['note']})" if m["note"] else ""
     return render_sweep_maps(
         png,
-        x,
-        y,
+        np.asarray(x, dtype=float),
+        np.asarray(y, dtype=float),
         variables,
         ~valid,
         xlabel=xlabel,
         ylabel=ylabel,
-        title=f"{title}: hatched cells are invalid",
+        title=f"{m['title']}{note}: hatched cells are invalid",
     )
