@@ -269,9 +269,10 @@ def _phase(rod, omega):
     inertia = jax.vmap(rod.moment_of_inertia)(nodes)
     rho = jax.vmap(rod.density)(nodes)
     w2 = omega[:, None] ** 2
+    B_, inertia_, rho_ = B[None, :], inertia[None, :], rho[None, :]
     # k^2 = (w^2 rho / 2B) (I + sqrt(I^2 + 4B/(w^2 rho))): the oscillatory root of (3.33)
-    k2 = w2 * rho / (2 * B) * (inertia + jnp.sqrt(inertia**2 + 4 * B / (w2 * rho)))
-    return jnp.sum(weights * jnp.sqrt(k2), axis=-1), B, rho
+    k2 = w2 * rho_ / (2 * B_) * (inertia_ + jnp.sqrt(inertia_**2 + 4 * B_ / (w2 * rho_)))
+    return jnp.sum(weights[None, :] * jnp.sqrt(k2), axis=-1), B, rho
 
 
 def _scan_grid(rod, count, theta_lo, theta_hi):
@@ -564,7 +565,7 @@ def _shapes(rod, omega, codes, s, opts):
 
     def columns(phi_w, null, d):
         n_t = null / d[:, None]
-        n_t = n_t / jnp.sqrt(jnp.sum(n_t**2, axis=0))  # balanced, unit columns
+        n_t = n_t / jnp.sqrt(jnp.sum(n_t**2, axis=0, keepdims=True))  # balanced, unit columns
         phi_t = phi_w / d[None, :, None] * d[None, None, :]  # D^-1 Phi D at every point
         return jnp.einsum("mij,jk->mik", phi_t, n_t)  # (N, 4, 2)
 
@@ -576,7 +577,7 @@ def _shapes(rod, omega, codes, s, opts):
         size_u = jnp.sqrt(jnp.sum(u**2, axis=1))  # (N, 2)
         size_v = jnp.sqrt(jnp.sum(v**2, axis=1))
         m = jnp.argmin(jnp.maximum(jnp.max(size_u, axis=1), jnp.max(size_v, axis=1)))
-        join = jnp.concatenate([u[m] / size_u[m], -v[m] / size_v[m]], axis=1)  # (4, 4)
+        join = jnp.concatenate([u[m] / size_u[m][None, :], -v[m] / size_v[m][None, :]], axis=1)
         _, sv, vt = jnp.linalg.svd(join)
         null = vt[-1]
         z, x = null[:2] / size_u[m], null[2:] / size_v[m]
