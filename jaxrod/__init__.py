@@ -63,7 +63,7 @@ from ._boundary import Heaved as Heaved  # noqa: E402
 from ._boundary import Pitched as Pitched  # noqa: E402
 from ._boundary import boundary_bvp as boundary_bvp  # noqa: E402
 from ._boundary import boundary_mode as boundary_mode  # noqa: E402
-from ._natural import FrequencyResponse as FrequencyResponse  # noqa: E402
 from ._natural import NaturalFrequencies as NaturalFrequencies  # noqa: E402
-from ._natural import frequency_response as frequency_response  # noqa: E402
 from ._natural import natural_frequencies as natural_frequencies  # noqa: E402
+from ._response import FrequencyResponse as FrequencyResponse  # noqa: E402
+from ._response import frequency_response as frequency_response  # noqa: E402
