@@ -14,7 +14,9 @@ References, none sharing code with jaxrod (`modes_reference.py`):
 - the driven response against the displacement form of the uniform rod (closed form in
   $y$, not in $b$: it checks the translation of the physical ends independently), to 1e-9.
 
-All rods share one pytree structure (`_rod`), so the solves compile once.
+All rods share one pytree structure (`_rod`), and the tests ask for the same sizes (n = 4 modes,
+shapes on 201 points, responses at 4 frequencies), so each compiled solve serves every test: a
+new size or structure costs seconds of compilation.
 """
 
 import jax
@@ -182,17 +184,23 @@ def test_modes_are_orthogonal_for_uniform_density(boundary):
     assert np.max(np.abs(_gram(modes, rod) - np.eye(4))) > 1e-3
 
 
-def test_frequency_gradients_by_the_implicit_function_theorem():
-    def omega(x):
-        rod = _rod(x[0], taper=x[1], density=x[2], density_slope=x[3], youngs_modulus=x[4])
-        return jaxrod.natural_frequencies(rod, n=3, shapes=False).omega
+def _omega_of_parameters(x):
+    """The first four natural frequencies of `_rod` as a function of five of its parameters (n = 4
+    as elsewhere in this file: the same compiled scan)."""
+    rod = _rod(x[0], taper=x[1], density=x[2], density_slope=x[3], youngs_modulus=x[4])
+    return jaxrod.natural_frequencies(rod, n=4, shapes=False).omega
 
-    x0 = jnp.array([0.05, -0.3, 1.2, 0.4, 1e3])
+
+X0 = jnp.array([0.05, -0.3, 1.2, 0.4, 1e3])
+E_DIRECTION = jnp.zeros(5).at[4].set(1.0)
+
+
+def test_frequency_gradients_by_the_implicit_function_theorem():
     # reverse mode against central differences (eps = 1e-4 relative: truncation ~1e-8 of the
     # derivative, solver noise ~rtol / eps = 1e-8)
-    scale = jnp.abs(x0)
+    scale = jnp.abs(X0)
     check_grads(
-        lambda u: omega(x0 + scale * u),
+        lambda u: _omega_of_parameters(X0 + scale * u),
         (jnp.zeros(5),),
         order=1,
         modes=("rev",),
@@ -200,9 +208,18 @@ def test_frequency_gradients_by_the_implicit_function_theorem():
         atol=1e-6,
         rtol=1e-6,
     )
-    # forward mode against a closed form: omega is proportional to sqrt(E)
-    w, dw = jax.jvp(omega, (x0,), (jnp.zeros(5).at[4].set(1.0),))
-    np.testing.assert_allclose(np.asarray(dw), np.asarray(w) / (2 * x0[4]), rtol=1e-8)
+    # forward mode against a closed form: omega is proportional to sqrt(E). `jax.linearize` is
+    # the JVP's linear map; it shares the compiled gradient with the reverse check above
+    # (`jax.jvp` itself: `test_frequency_jvp_matches_the_closed_form`, slow)
+    w, jvp = jax.linearize(_omega_of_parameters, X0)
+    np.testing.assert_allclose(np.asarray(jvp(E_DIRECTION)), np.asarray(w) / (2 * X0[4]), rtol=1e-8)
+
+
+@pytest.mark.slow
+def test_frequency_jvp_matches_the_closed_form():
+    # `jax.jvp` (the custom rule without partial evaluation: one more compilation of the gradient)
+    w, dw = jax.jvp(_omega_of_parameters, (X0,), (E_DIRECTION,))
+    np.testing.assert_allclose(np.asarray(dw), np.asarray(w) / (2 * X0[4]), rtol=1e-8)
 
 
 def _uniform_displacement_response(omega, base, end, L, E, R, rho, h=0.0, alpha=0.0):
@@ -264,17 +281,20 @@ def test_physical_ends_against_the_displacement_closed_form(base, end):
 
 
 def test_driven_rod_just_off_resonance_takes_the_mode_shape():
-    # a tapered rod heaved at the base, free at the tip, driven at omega_2 (1 + delta); uniform
-    # density, so that y = int theta exactly and the tip can be compared with the response
+    # a tapered rod heaved at the base, free at the tip, driven at omega_2 (1 + delta), on both
+    # sides of the resonance; uniform density, so that y = int theta exactly and the tip can be
+    # compared with the response
     kw = dict(radius=0.05, taper=-0.5, youngs_modulus=1e3)
     rod = _rod(**kw)
     modes = jaxrod.natural_frequencies(rod, n=4)
     w2 = float(modes.omega[1])
     s = np.linspace(0.0, 1.0, 201)
-    outside = {}
-    for delta in (1e-2, 1e-3):
+    deltas = (1e-2, 1e-3, -1e-2, -1e-3)
+    h = 1e-5  # small: the response grows like 1/delta, theta must stay small
+    resp = jaxrod.frequency_response(rod, w2 * (1 + np.asarray(deltas)), jaxrod.Heaved(h), "free")
+    outside, coefficient = {}, {}
+    for i, delta in enumerate(deltas):
         omega = w2 * (1 + delta)
-        h = 1e-5  # small: the response grows like 1/delta, theta must stay small
         mode = jaxrod.boundary_mode(rod, 1.0, omega, base=jaxrod.Heaved(h), end="free")
         scene = jaxrod.Scene(rod, jaxrod.Drive(omega, [mode]))
         res = jaxrod.simulate(scene, s=s, t=[0.0, np.pi / (2 * omega)])
@@ -283,19 +303,21 @@ def test_driven_rod_just_off_resonance_takes_the_mode_shape():
         assert abs(theta[0]) <= 1e-9 * np.max(np.abs(theta))  # clamped: theta(0) = 0
         assert abs(float(res.kappa[0, -1])) <= 1e-9 * np.max(np.abs(np.asarray(res.kappa[0])))
         shape = np.asarray(modes.theta[1])
-        c = theta @ shape / (shape @ shape)
+        coefficient[delta] = c = theta @ shape / (shape @ shape)
         outside[delta] = np.linalg.norm(theta - c * shape) / np.linalg.norm(theta)
         # the simulated tip (seen from the base, r = r0 + int (cos, sin) theta) + the base heave
         # is the response's absolute tip displacement y(L) = h + int theta, up to the nonlinear
         # int (sin theta - theta) <= L max|theta|^3 / 6 and the quadrature's tolerance 1e-10 L
-        resp = jaxrod.frequency_response(rod, [omega], jaxrod.Heaved(h), "free")
         tip = float(res.r[0, -1, 1]) + h
         bound = np.max(np.abs(theta)) ** 3 / 6 + 1e-10
-        assert abs(tip - float(resp.tip_cos[0])) <= bound, (tip, float(resp.tip_cos[0]), bound)
-    assert outside[1e-2] < 0.05, outside
+        assert abs(tip - float(resp.tip_cos[i])) <= bound, (tip, float(resp.tip_cos[i]), bound)
     # the part outside the mode is a smooth background over a resonant 1/(omega_2^2 - omega^2):
-    # linear in the detuning, so 10x less detuning leaves 10x less (to O(delta))
-    assert 0.09 < outside[1e-3] / outside[1e-2] < 0.11, outside
+    # linear in the detuning, so 10x less detuning leaves 10x less (to O(delta)), on either side
+    for sign in (1, -1):
+        assert outside[sign * 1e-2] < 0.05, outside
+        assert 0.09 < outside[sign * 1e-3] / outside[sign * 1e-2] < 0.11, outside
+        # and the resonant factor changes sign across omega_2
+        assert np.sign(coefficient[sign * 1e-3]) == -np.sign(coefficient[-sign * 1e-3])
 
 
 def test_free_end_of_varying_density_has_no_moment():

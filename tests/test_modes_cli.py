@@ -88,6 +88,20 @@ def test_modes_command_bad_input(capsys):
 
 
 def test_modes_command_end_to_end(capsys, tmp_path):
+    # one run of everything the command does; the frequencies it prints are the library's, for
+    # the scene's own (undriven) ends
+    rod = read_scene(TAPERED).build().rod
+    natural = jaxrod.natural_frequencies(rod, n=3, boundary="clamped-free", shapes=False).omega
+    w1, w3 = (float(w) for w in np.asarray(natural)[[0, 2]])
+    # the resonance curve's grid has a point within 1e-13 of the first natural frequency, where
+    # the undamped response is singular (the command must say so instead of drawing a spike), and
+    # no other point within 0.5% of one; it ends below the third, so n = 3 covers it
+    start, count, index = 2.0, 80, 8
+    step = (w1 * (1 + 1e-13) - start) / index
+    stop = start + (count - 1) * step
+    assert stop < w3
+    distance = np.abs(np.linspace(start, stop, count)[:, None] / np.asarray(natural)[None, :] - 1)
+    assert distance[index, 0] < 1e-12 and np.sum(distance < 5e-3) == 1
     png, gif = tmp_path / "modes.png", tmp_path / "mode2.gif"
     code, out, err = run_main(
         capsys,
@@ -101,43 +115,23 @@ def test_modes_command_end_to_end(capsys, tmp_path):
         gif,
         "--mode",
         "2",
+        "--dpi",
+        "40",
         "--response",
-        "lin:2:160:80",
+        f"lin:{start!r}:{stop!r}:{count}",
     )
     assert code == 0, err
-    # the frequencies printed are those of the library, for the scene's own (undriven) ends
-    spec = read_scene(TAPERED)
-    modes = jaxrod.natural_frequencies(spec.build().rod, n=3, boundary="clamped-free", shapes=False)
     assert "natural frequencies, clamped-free" in out
-    for w in np.asarray(modes.omega):
+    for w in np.asarray(natural):
         assert f"{w:.8g}" in out
     # the scene's drive (m P = 10) placed among them
     assert "omega = m*P = 10; nearest natural mode 1" in out
     assert "response: base heaved (amplitude 0.01), end free" in out
+    assert "  1 frequencies not trusted" in out and f": {w1:.6g}" in out, out
+    assert "largest trusted tip amplitude" in out
     assert iio.imread(png).shape[2] in (3, 4)
     frames = iio.imread(gif, index=None)
     assert frames.ndim == 4 and frames.shape[0] > 10  # an animation
-
-
-def test_modes_command_shows_untrusted_resonance(capsys, tmp_path):
-    # a frequency grid that hits a natural frequency to 1e-13: the undamped response is singular
-    # there, and the command says so instead of drawing a spike
-    spec = read_scene(TAPERED)
-    w1 = float(jaxrod.natural_frequencies(spec.build().rod, n=3, shapes=False).omega[0])
-    code, out, _ = run_main(
-        capsys,
-        "modes",
-        TAPERED,
-        "--n",
-        "3",
-        "--response",
-        f"lin:{w1 * (1 - 1e-13)}:{w1 * (1 + 1e-13)}:3",
-        "--png",
-        tmp_path / "resonance.png",
-    )
-    assert code == 0
-    assert "not trusted" in out
-    assert (tmp_path / "resonance.png").is_file()
 
 
 def test_render_marks_untrusted_points(tmp_path):
