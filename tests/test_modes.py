@@ -130,7 +130,9 @@ def test_variable_rods_against_independent_reference(case, boundary):
     modes = jaxrod.natural_frequencies(_rod(**kw), n=4, boundary=boundary, shapes=False)
     assert bool(modes.ok), modes.report()
     base, end = boundary.split("-")
-    shooting, collocation = mr.refined(mr.rod(1.0, **kw), 4, base, end)
+    # collocation's frequencies refined by shooting in a bracket of +-1e-6 around each (brentq
+    # raises if one misses its root): they agree to 3e-8 (measured 1e-10 to 1e-8)
+    shooting, collocation = mr.refined(mr.rod(1.0, **kw), 4, base, end, width=1e-6)
     np.testing.assert_allclose(collocation, shooting, rtol=3e-8, atol=0)  # the references agree
     np.testing.assert_allclose(np.asarray(modes.omega), shooting, rtol=1e-10, atol=0)
 

@@ -89,17 +89,17 @@ def test_modes_command_bad_input(capsys):
 
 def test_modes_command_end_to_end(capsys, tmp_path):
     # one run of everything the command does; the frequencies it prints are the library's, for
-    # the scene's own (undriven) ends
+    # the scene's own (undriven) ends (n = 4 as in test_modes.py: the same compiled small ops)
     rod = read_scene(TAPERED).build().rod
-    natural = jaxrod.natural_frequencies(rod, n=3, boundary="clamped-free", shapes=False).omega
-    w1, w3 = (float(w) for w in np.asarray(natural)[[0, 2]])
+    natural = jaxrod.natural_frequencies(rod, n=4, boundary="clamped-free", shapes=False).omega
+    w1, w_last = float(natural[0]), float(natural[-1])
     # the resonance curve's grid has a point within 1e-13 of the first natural frequency, where
     # the undamped response is singular (the command must say so instead of drawing a spike), and
-    # no other point within 0.5% of one; it ends below the third, so n = 3 covers it
+    # no other point within 0.5% of one; it ends below the last computed one, so n = 4 covers it
     start, count, index = 2.0, 80, 8
     step = (w1 * (1 + 1e-13) - start) / index
     stop = start + (count - 1) * step
-    assert stop < w3
+    assert stop < w_last
     distance = np.abs(np.linspace(start, stop, count)[:, None] / np.asarray(natural)[None, :] - 1)
     assert distance[index, 0] < 1e-12 and np.sum(distance < 5e-3) == 1
     png, gif = tmp_path / "modes.png", tmp_path / "mode2.gif"
@@ -108,7 +108,7 @@ def test_modes_command_end_to_end(capsys, tmp_path):
         "modes",
         TAPERED,
         "--n",
-        "3",
+        "4",
         "--png",
         png,
         "--gif",
