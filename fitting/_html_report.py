@@ -148,6 +148,7 @@ def report_html(res: FitResult, analysis: dict, report: dict, spec, truth_radius
     series = []
     if band is not None:
         shown = np.isfinite(band) & (band < 5)  # beyond a factor e^5 a band says nothing
+        band = np.where(shown, band, 0.0)  # (and e^band could overflow where it is not shown)
         series.append(
             {
                 "x": s_fine,

@@ -30,6 +30,7 @@ def default_out_dir(target_path: str | os.PathLike) -> str:
 OUTPUT_NAMES = (
     "fit.toml",
     "report.json",
+    "report.html",
     "checkpoint.npz",
     "loss.png",
     "tip.png",

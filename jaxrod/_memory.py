@@ -46,8 +46,10 @@ class MemoryEstimate:
         """The most frames per chunk that fit `budget` bytes (all frames: `frames`), or None when
         even one frame does not fit."""
         room = budget - self.fixed - self.outputs
-        if room < self.per_frame:
+        if room < self.per_frame or room < 0:
             return None
+        if self.per_frame <= 0:  # no per-frame work (no quadrature): all frames at once
+            return self.frames
         return int(min(self.frames, room // self.per_frame))
 
     def describe(self) -> str:

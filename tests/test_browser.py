@@ -262,6 +262,7 @@ def test_invalid_run_is_shown_invalid_in_red(open_page, invalid_page):
     assert "jr-invalid-canvas" in page.locator("canvas.jr-canvas").get_attribute("class")
 
 
+@pytest.mark.xdist_group("test_fitting")  # with test_fitting's tests: its fit is computed once
 def test_fit_report_loads_and_shows_its_table(open_page):
     import test_fitting
 

@@ -169,7 +169,9 @@ def test_outputs_never_over_the_target(tmp_path, capsys):
     # the default folder, seen through the refusal of a file squatting on its name
     (tmp_path / "target_fit").write_text("not a folder")
     assert cli.main([str(tgt), "--no-progress"]) == cli.EXIT_BAD_INPUT
-    assert f"{str(tmp_path / 'target_fit')!r} exists and is not a folder" in capsys.readouterr().err
+    assert f"{str(tmp_path / 'target_fit')!r}: is a file; a folder is expected" in (
+        capsys.readouterr().err
+    )
     # --out pointing at the target file
     assert cli.main([str(tgt), "--out", str(tgt), "--no-progress"]) == cli.EXIT_BAD_INPUT
     assert f"`--out` {str(tgt)!r}" in capsys.readouterr().err

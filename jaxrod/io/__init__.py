@@ -5,6 +5,12 @@ Nothing here is part of the numerical core; it builds `jaxrod.Scene` objects and
 
 from ._app import cache_directory as cache_directory
 from ._app import configure_application as configure_application
+from ._arguments import argv_problem as argv_problem
+from ._arguments import guarded as guarded
+from ._arguments import integer as integer
+from ._arguments import internal_error as internal_error
+from ._arguments import memory_size as memory_size
+from ._arguments import number as number
 from ._expr import Expression as Expression
 from ._expr import ExpressionError as ExpressionError
 from ._expr import parse_expression as parse_expression
@@ -22,12 +28,6 @@ from ._keys import parse_key as parse_key
 from ._keys import set_key as set_key
 from ._npz import read_npz as read_npz
 from ._npz import write_npz as write_npz
-from ._options import argv_problem as argv_problem
-from ._options import guarded as guarded
-from ._options import integer as integer
-from ._options import internal_error as internal_error
-from ._options import memory_size as memory_size
-from ._options import number as number
 from ._positivity import Positivity as Positivity
 from ._positivity import prove_positive as prove_positive
 from ._scene_context import MAX_SIZE as MAX_SIZE
