@@ -7,8 +7,8 @@ is $f(p) = \|\text{res}(p, u^*(p))\|^2$ and its gradient is $\partial_p\|\text{r
 = u^*$ (the envelope theorem: $\partial_u\|\text{res}\|^2 = 0$ at the inner optimum), so no
 derivative flows through the inner iterations.
 
-**The step.** One `eqx.filter_jit` function per (problem, optimiser), asserted to trace once
-(`eqx.debug.assert_max_traces`): it proposes an update with any `optax.GradientTransformation`
+**The step.** One `eqx.filter_jit` function per (problem, optimiser), traced once (counted by
+`eqx.debug.assert_max_traces(max_traces=None)`, reported in `FitResult.traces`): it proposes an update with any `optax.GradientTransformation`
 (L-BFGS gets `value`, `grad` and `value_fn` for its line search), evaluates the loss and gradient at
 the candidate and applies it only if both are finite; a rejected step shrinks the next proposal by
 4, an accepted one lets it grow back.
@@ -208,7 +208,9 @@ class Stepper:
     """The `init` and jitted `step` of one optimiser on one problem.
 
     `step` is compiled once: calling it again with a carry of the same structure (any start, any
-    values) does not retrace — `eqx.debug.assert_max_traces(max_traces=1)` raises if it would.
+    values) does not retrace; `eqx.debug.get_num_traces(step)` counts the traces (it is reported as
+    `FitResult.traces`, and the tests check it). It never raises: a caller's `jax.clear_caches()`
+    legitimately makes the next call trace again.
     `value_and_grad` (jitted, shared between optimisers of the same objective) serves `init`.
     """
 
@@ -230,7 +232,7 @@ class Stepper:
             return optax_init(opt, vg, params, inner)
 
         @eqx.filter_jit
-        @eqx.debug.assert_max_traces(max_traces=1)
+        @eqx.debug.assert_max_traces(max_traces=None)  # counts traces (FitResult.traces)
         def step(carry: Carry) -> Carry:
             return optax_step(opt, objective, vg_raw, carry)
 
@@ -315,7 +317,7 @@ class GaussNewtonPolish:
             return polish_init(params, inner, damping, loss_jit({**params, **inner}))
 
         @eqx.filter_jit
-        @eqx.debug.assert_max_traces(max_traces=1)
+        @eqx.debug.assert_max_traces(max_traces=None)  # counts traces (FitResult.traces)
         def step(carry: LMCarry) -> LMCarry:
             return polish_step(problem, carry)
 

@@ -45,8 +45,9 @@ def execute(py: Path, timeout: int = 1800) -> Path:
                     os.environ.pop(k, None)
                 else:
                     os.environ[k] = v
-    for cell in nb.cells:
+    for i, cell in enumerate(nb.cells):
         cell.metadata.pop("execution", None)
+        cell.id = f"cell-{i}"  # stable ids: re-running changes only what changed
     out = py.with_suffix(".ipynb")
     nbformat.write(nb, out)
     return out

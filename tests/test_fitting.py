@@ -8,6 +8,7 @@ anything), or from the finite-difference truncation error; none from printed out
 from __future__ import annotations
 
 import atexit
+import dataclasses
 import functools
 import json
 import math
@@ -179,21 +180,17 @@ def test_jitted_steps_compile_once(centerline_fit):
     phases = {p for st in res.starts for p, _ in st["history"]}
     assert phases == {"adam", "lbfgs", "gauss-newton"}
     assert set(res.traces.values()) == {1}, res.traces
-    # more starts reuse the same compiled steps (and assert_max_traces would raise otherwise)
-    more = fitting.fit(
-        centerline_fit["path"],
-        fitting.FitConfig(
-            **{
-                **CONFIG.as_dict(),
-                "starts": 3,
-                "adam_steps": 2,
-                "lbfgs_steps": 2,
-                "polish_steps": 1,
-            }
-        ),
-        progress=False,
+    # more starts reuse the same compiled steps: a second fit with other step counts and starts
+    # traces nothing new (the first may trace once more if JAX's caches were cleared since)
+    config = fitting.FitConfig(
+        **{**CONFIG.as_dict(), "starts": 3, "adam_steps": 2, "lbfgs_steps": 2, "polish_steps": 1}
     )
-    assert len(more.starts) == 3 and set(more.traces.values()) == {1}, more.traces
+    more = fitting.fit(centerline_fit["path"], config, progress=False)
+    again = fitting.fit(
+        centerline_fit["path"], dataclasses.replace(config, starts=2, seed=5), progress=False
+    )
+    assert len(more.starts) == 3 and len(again.starts) == 2
+    assert again.traces == more.traces, (more.traces, again.traces)
 
 
 def test_loss_gradient_against_finite_differences(centerline_fit):
@@ -285,8 +282,10 @@ def test_nan_steps_are_rejected(centerline_fit):
     carry = stepper.init(outer, inner)
     carry = eqx.tree_at(lambda c: c.scale, carry, jnp.asarray(1e6, dtype=carry.scale.dtype))
     history = []
+    traced = None
     for _ in range(20):
         new = stepper.step(carry)
+        traced = eqx.debug.get_num_traces(stepper.step) if traced is None else traced
         history.append((int(new.rejects), float(new.loss)))
         if int(new.rejects) > 0:  # rejected: nothing applied
             assert float(new.loss) == float(carry.loss)
@@ -301,7 +300,9 @@ def test_nan_steps_are_rejected(centerline_fit):
     assert history[0][0] == 1, history  # the first, huge step is rejected
     assert history[-1][0] == 0 and np.isfinite(history[-1][1]), history  # a shrunk one is taken
     assert len(history) > 2  # it took several shrinks, each refused without effect
-    assert eqx.debug.get_num_traces(stepper.step) == 1
+    # the steps after the first trace nothing (the first may, if JAX's caches were cleared since the
+    # fit compiled it)
+    assert eqx.debug.get_num_traces(stepper.step) == traced
 
 
 def test_cli_end_to_end_and_round_trip(centerline_fit, tmp_path):
@@ -341,6 +342,7 @@ def test_cli_end_to_end_and_round_trip(centerline_fit, tmp_path):
     assert cli.main([str(bad), "--no-progress"]) == 2
 
 
+@pytest.mark.xdist_group("test_fitting_tip")  # its own fit: a worker of its own may take it
 def test_tip_only_recovery_where_identifiable(tmp_path):
     """From the tip path alone, gamma/delta are not identifiable (4 per cos/sin, 2 numbers per
     frequency in the linearised tip); with them known, an exponential R(s) is. Also: any optax
@@ -375,6 +377,7 @@ def test_tip_only_recovery_where_identifiable(tmp_path):
     assert np.all(se < 0.05) and np.all(np.abs(z) < 4.0), (z, se)
 
 
+@pytest.mark.xdist_group("test_fitting_stiff")  # its own fit
 def test_very_stiff_rod_is_flagged(tmp_path):
     """At high stiffness R(s) barely matters (seed NOTES item 5): its scale cannot be determined,
     and the report must say so rather than invent a value."""

@@ -181,7 +181,7 @@ def test_outputs_never_over_the_target(tmp_path, capsys):
         np.savez(f, **_good())
     assert fitting.load_target(named).frames == T  # a valid target: refused for its name only
     assert cli.main([str(named), "--out", str(tmp_path), "--no-progress"]) == cli.EXIT_BAD_INPUT
-    assert "would overwrite the target" in capsys.readouterr().err
+    assert "is the same file as the target" in capsys.readouterr().err
     assert not (tmp_path / "fit.toml").exists()
     # outputs are written atomically: no temporary file is left behind
     atomic_write_text(tmp_path / "x.txt", "one")

@@ -174,6 +174,7 @@ def test_blocks_are_contiguous_cells_and_processes_share_them():
 TWO = "rod.youngs_modulus=30,45,60,80,120"
 
 
+@pytest.mark.xdist_group("test_sweep_two")  # its own processes: needs no fixture but the scene
 def test_two_processes_on_localhost_write_the_store_of_one(scene_path, tmp_path):
     """jax.distributed on this machine: two CPU processes, each computing and writing its own
     blocks (j % 2), give the store a single process writes."""
