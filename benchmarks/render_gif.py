@@ -4,7 +4,7 @@ the renderer before (every frame redrawn, each frame quantised by imageio/Pillow
 blitted, one palette for all frames), in the same process. Also: how far the new GIF's pixels are
 from the redrawn pictures.
 
-    python benchmarks/render_gif.py [--repeats 3]
+    python -m benchmarks.render_gif [--repeats 3]     (or python benchmarks/render_gif.py)
 
 Prints wall-clock and process-CPU frames per second (CPU time is less sensitive to a loaded
 machine) and writes results/render_gif.md and .json.
@@ -15,13 +15,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import pathlib
+import sys
 import tempfile
 import time
 
-import _bench  # noqa: F401  (x64, repository on the path)
+if not __package__:  # `python benchmarks/render_gif.py`: import the package, not loose files
+    sys.path[0] = str(pathlib.Path(__file__).resolve().parents[1])
+
 import imageio.v3 as iio
 import numpy as np
-import render_redraw
+
+from benchmarks import _bench, render_redraw  # noqa: F401  (_bench enables x64)
 
 from jaxrod.pipeline import frames_for_render, run_scene
 from jaxrod.render import render_animation

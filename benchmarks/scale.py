@@ -192,22 +192,33 @@ def main(argv=None) -> int:
     with open(RESULTS / f"{name}.jsonl", "a") as fh:
         for r in rows:
             fh.write(json.dumps({**r, "machine": machine, "time": time.ctime()}) + "\n")
+    # the table: the newest record of each kind (a run with --only keeps the others' lines)
+    latest = {}
+    with open(RESULTS / f"{name}.jsonl") as fh:
+        for line in fh:
+            rec = json.loads(line)
+            latest[rec["what"]] = rec
     lines = [
-        f"# Many rods: sweeps, batch fits, memory ({time.ctime()})",
+        "# Many rods: sweeps, batch fits, memory (`python -m benchmarks.scale`)",
         "",
-        f"Machine: {machine} (shared; ratios are from the same run).",
+        "Each line: the newest run of that kind, its machine and time (shared machine; each ratio",
+        "is from one run, both sides timed whole as fresh processes).",
         "",
     ]
-    for r in rows:
+    for what in ("sweep", "fits", "memory"):
+        if what not in latest:
+            continue
+        r = latest[what]
+        lines.append(f"- ({r.get('time', '?')}; {r.get('machine', '?')})")
         if r["what"] == "sweep":
             lines.append(
-                f"- sweep of {r['cells']} cells ({SCENE}, {' '.join(SOLVE)}): "
+                f"  sweep of {r['cells']} cells ({SCENE}, {' '.join(SOLVE)}): "
                 f"`jaxrod sweep` {r['sweep_s']:.1f} s vs the `run_scene` loop "
                 f"{r['loop_s']:.1f} s: {r['speedup']:.2f}x (target {r['target']})."
             )
         elif r["what"] == "fits":
             lines.append(
-                f"- {r['targets']} fits as one batch {r['batch_s']:.1f} s vs one fit "
+                f"  {r['targets']} fits as one batch {r['batch_s']:.1f} s vs one fit "
                 f"{r['one_fit_s']:.1f} s: {r['ratio']:.2f}x (target {r['target']})."
             )
         else:
@@ -216,7 +227,7 @@ def main(argv=None) -> int:
                 for x in r["runs"]
             )
             lines.append(
-                f"- peak RSS of the sweep process: {runs}; ratio {r['ratio']:.2f} "
+                f"  peak RSS of the sweep process: {runs}; ratio {r['ratio']:.2f} "
                 f"(target {r['target']})."
             )
     with open(RESULTS / f"{name}.md", "w") as fh:
