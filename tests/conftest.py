@@ -22,9 +22,45 @@ def _release_compiled_programs():
     jax.clear_caches()
 
 
+#: Rough seconds per xdist group on a 2-core machine (from `pytest --durations`), heaviest first:
+#: groups are handed to the workers in collection order, so the long ones start first and the two
+#: workers finish together (longest-processing-time-first). Unlisted groups count as short.
+GROUP_SECONDS = {
+    "test_fitting": 230,
+    "test_sweep": 170,
+    "test_fit_batch": 150,
+    "test_spectral": 110,
+    "test_fitting_tip": 100,
+    "test_gradients": 100,
+    "test_batch": 100,
+    "test_docs": 80,
+    "test_stress": 55,
+    "test_sweep_two": 50,
+    "test_quadrature": 50,
+    "test_vmap": 50,
+    "test_fuzz": 45,
+    "test_fitting_stiff": 43,
+    "test_modes": 40,
+    "test_cli": 40,
+    "test_superposition": 35,
+}
+
+
+def _group(item) -> str:
+    return next(m.args[0] for m in item.iter_markers() if m.name == "xdist_group")
+
+
 def pytest_collection_modifyitems(config, items):
     """Under pytest-xdist (`--dist loadgroup`), each test module runs in one worker (its module
-    fixtures computed once), unless a test names another module's group to share its fixtures."""
+    fixtures computed once), unless a test names another module's group to share its fixtures;
+    the heaviest groups come first (`GROUP_SECONDS`), each group's tests in their own order."""
     for item in items:
         if not any(m.name == "xdist_group" for m in item.iter_markers()):
             item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+    order = {id(item): i for i, item in enumerate(items)}
+    first = {}
+    for item in items:
+        first.setdefault(_group(item), order[id(item)])
+    items.sort(
+        key=lambda it: (-GROUP_SECONDS.get(_group(it), 0), first[_group(it)], order[id(it)])
+    )
