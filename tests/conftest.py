@@ -23,8 +23,9 @@ def _release_compiled_programs():
 
 
 #: Rough seconds per xdist group on a 2-core machine (from `pytest --durations`), heaviest first:
-#: groups are handed to the workers in collection order, so the long ones start first and the two
-#: workers finish together (longest-processing-time-first). Unlisted groups count as short.
+#: with `--no-loadscope-reorder` (pyproject's addopts) groups are handed to the workers in
+#: collection order, so the long ones start first and the two workers finish together
+#: (longest-processing-time-first). Unlisted groups count as short.
 GROUP_SECONDS = {
     "test_fitting": 230,
     "test_sweep": 170,
@@ -61,6 +62,13 @@ def pytest_collection_modifyitems(config, items):
     first = {}
     for item in items:
         first.setdefault(_group(item), order[id(item)])
+    # within a group, the group's own module first: a guest test (the fit report's browser test)
+    # then reuses the module's results before the module switch releases the compiled programs
     items.sort(
-        key=lambda it: (-GROUP_SECONDS.get(_group(it), 0), first[_group(it)], order[id(it)])
+        key=lambda it: (
+            -GROUP_SECONDS.get(_group(it), 0),
+            first[_group(it)],
+            it.module.__name__ != _group(it),
+            order[id(it)],
+        )
     )
