@@ -8,10 +8,10 @@ is $f(p) = \|\text{res}(p, u^*(p))\|^2$ and its gradient is $\partial_p\|\text{r
 derivative flows through the inner iterations.
 
 **The step.** One `eqx.filter_jit` function per (problem, optimiser), traced once (counted by
-`eqx.debug.assert_max_traces(max_traces=None)`, reported in `FitResult.traces`): it proposes an update with any `optax.GradientTransformation`
-(L-BFGS gets `value`, `grad` and `value_fn` for its line search), evaluates the loss and gradient at
-the candidate and applies it only if both are finite; a rejected step shrinks the next proposal by
-4, an accepted one lets it grow back.
+`eqx.debug.assert_max_traces(max_traces=None)`, reported in `FitResult.traces`): it proposes an
+update with any `optax.GradientTransformation` (L-BFGS gets `value`, `grad` and `value_fn` for its
+line search), evaluates the loss and gradient at the candidate and applies it only if both are
+finite; a rejected step shrinks the next proposal by 4, an accepted one lets it grow back.
 """
 
 from __future__ import annotations

@@ -181,7 +181,8 @@ def test_jitted_steps_compile_once(centerline_fit):
     assert phases == {"adam", "lbfgs", "gauss-newton"}
     assert set(res.traces.values()) == {1}, res.traces
     # more starts reuse the same compiled steps: a second fit with other step counts and starts
-    # traces nothing new (the first may trace once more if JAX's caches were cleared since)
+    # runs the very same step functions and traces nothing new (the first of the two may trace
+    # once more if JAX's caches were cleared since the fixture's fit)
     config = fitting.FitConfig(
         **{**CONFIG.as_dict(), "starts": 3, "adam_steps": 2, "lbfgs_steps": 2, "polish_steps": 1}
     )
@@ -190,6 +191,8 @@ def test_jitted_steps_compile_once(centerline_fit):
         centerline_fit["path"], dataclasses.replace(config, starts=2, seed=5), progress=False
     )
     assert len(more.starts) == 3 and len(again.starts) == 2
+    assert len(again.steppers) == len(more.steppers) == len(res.steppers)
+    assert all(a.step is b.step for a, b in zip(again.steppers, more.steppers, strict=True))
     assert again.traces == more.traces, (more.traces, again.traces)
 
 
