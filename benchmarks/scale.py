@@ -4,7 +4,9 @@
 
 - sweep: `jaxrod sweep` of N cells (a process, compilation and store writing included) against
   the Python loop a user writes today (`run_scene` of `spec.replace_keys(...)` per cell, the same
-  metrics), both as fresh processes; target: the sweep >= 3x faster at 1,024 cells.
+  metrics), both as fresh processes, each compiling everything (an empty compilation cache of
+  its own), then again reading its filled cache (warm); target: the sweep >= 3x faster at 1,024
+  cells.
 - fits: `jaxrod fit` of 5 synthetic targets as one batch against one `jaxrod fit` of one target
   (fresh processes, outputs written, plots off); target: <= 2.5x.
 - memory: peak RSS of the sweep process at 1k and 16k cells (same chunk); target: within 1.5x.
@@ -32,9 +34,9 @@ MEMORY_SOLVE = ["--points", "20", "--frames", "8", "--scheme", "prefix"]  # the 
 
 LOOP = r"""
 import sys, json, time
-import jax
-jax.config.update("jax_enable_x64", True)
 import numpy as np
+from jaxrod.io import configure_application
+configure_application()  # float64 and the compilation cache ($JAXROD_CACHE_DIR), as the CLI does
 from jaxrod.io import read_scene
 from jaxrod.pipeline import run_scene
 n_e, n_p = int(sys.argv[1]), int(sys.argv[2])
@@ -50,15 +52,18 @@ print(len(out))
 """
 
 
-def _rss(cmd):
-    """Wall time and peak RSS (MiB) of one fresh process (run under a small wrapper process)."""
+def _rss(cmd, cache):
+    """Wall time and peak RSS (MiB) of one fresh process (run under a small wrapper process) whose
+    persistent compilation cache is the folder `cache` (`JAXROD_CACHE_DIR`): an empty folder
+    means every program is compiled, a filled one that they are read back."""
     wrapper = (
         "import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True); "
         "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
     )
     t0 = time.perf_counter()
+    env = {**os.environ, "JAXROD_CACHE_DIR": cache}
     proc = subprocess.run(
-        [sys.executable, "-c", wrapper, *cmd], cwd=ROOT, capture_output=True, text=True
+        [sys.executable, "-c", wrapper, *cmd], cwd=ROOT, capture_output=True, text=True, env=env
     )
     if proc.returncode:
         raise RuntimeError(proc.stderr[-3000:])
@@ -86,15 +91,23 @@ def _sweep_cmd(n_e, n_p, out, chunk=256, solve=SOLVE):
 
 
 def bench_sweep(n_e, n_p, tmp):
-    out = os.path.join(tmp, f"s{n_e}x{n_p}.zarr")
-    sweep_s, _ = _rss(_sweep_cmd(n_e, n_p, out))
-    loop_s, _ = _rss([sys.executable, "-c", LOOP, str(n_e), str(n_p)])
+    """Cold: each process compiles everything (its own empty cache folder). Warm: the same
+    commands again, each reading its own filled folder (the sweep into a new store)."""
+    caches = {k: os.path.join(tmp, f"cache-{k}-{n_e}x{n_p}") for k in ("sweep", "loop")}
+    loop = [sys.executable, "-c", LOOP, str(n_e), str(n_p)]
+    cold = _rss(_sweep_cmd(n_e, n_p, os.path.join(tmp, f"s{n_e}x{n_p}.zarr")), caches["sweep"])[0]
+    loop_cold = _rss(loop, caches["loop"])[0]
+    warm = _rss(_sweep_cmd(n_e, n_p, os.path.join(tmp, f"w{n_e}x{n_p}.zarr")), caches["sweep"])[0]
+    loop_warm = _rss(loop, caches["loop"])[0]
     return {
         "what": "sweep",
         "cells": n_e * n_p,
-        "sweep_s": sweep_s,
-        "loop_s": loop_s,
-        "speedup": loop_s / sweep_s,
+        "sweep_s": cold,
+        "loop_s": loop_cold,
+        "speedup": loop_cold / cold,
+        "sweep_warm_s": warm,
+        "loop_warm_s": loop_warm,
+        "speedup_warm": loop_warm / warm,
         "target": ">= 3x at 1024 cells",
     }
 
@@ -103,7 +116,8 @@ def bench_memory(tmp, small=(32, 32), big=(128, 128)):
     rows = []
     for n_e, n_p in (small, big):
         out = os.path.join(tmp, f"m{n_e}x{n_p}.zarr")
-        wall, rss = _rss(_sweep_cmd(n_e, n_p, out, solve=MEMORY_SOLVE))
+        cache = os.path.join(tmp, f"cache-memory-{n_e}x{n_p}")
+        wall, rss = _rss(_sweep_cmd(n_e, n_p, out, solve=MEMORY_SOLVE), cache)
         rows.append({"cells": n_e * n_p, "wall_s": wall, "peak_rss_mib": rss})
     return {
         "what": "memory",
@@ -142,7 +156,8 @@ def bench_fits(tmp, n=5):
             "--out",
             os.path.join(tmp, "one"),
             *opts,
-        ]
+        ],
+        os.path.join(tmp, "cache-one"),
     )
     files = [os.path.join(tmp, f"t{i}.npz") for i in range(n)]
     batch_s, _ = _rss(
@@ -155,7 +170,8 @@ def bench_fits(tmp, n=5):
             "--out",
             os.path.join(tmp, "batch"),
             *opts,
-        ]
+        ],
+        os.path.join(tmp, "cache-batch"),
     )
     with open(os.path.join(tmp, "batch", "summary.csv")) as fh:
         summary = fh.read()
@@ -202,7 +218,8 @@ def main(argv=None) -> int:
         "# Many rods: sweeps, batch fits, memory (`python -m benchmarks.scale`)",
         "",
         "Each line: the newest run of that kind, its machine and time (shared machine; each ratio",
-        "is from one run, both sides timed whole as fresh processes).",
+        "is from one run, both sides timed whole as fresh processes). Compilation included: each",
+        "process starts with an empty compilation cache of its own; 'warm' reruns read it back.",
         "",
     ]
     for what in ("sweep", "fits", "memory"):
@@ -214,7 +231,13 @@ def main(argv=None) -> int:
             lines.append(
                 f"  sweep of {r['cells']} cells ({SCENE}, {' '.join(SOLVE)}): "
                 f"`jaxrod sweep` {r['sweep_s']:.1f} s vs the `run_scene` loop "
-                f"{r['loop_s']:.1f} s: {r['speedup']:.2f}x (target {r['target']})."
+                f"{r['loop_s']:.1f} s: {r['speedup']:.2f}x (target {r['target']})"
+                + (
+                    f"; warm cache {r['sweep_warm_s']:.1f} s vs {r['loop_warm_s']:.1f} s: "
+                    f"{r['speedup_warm']:.2f}x."
+                    if "speedup_warm" in r
+                    else "."
+                )
             )
         elif r["what"] == "fits":
             lines.append(

@@ -141,8 +141,31 @@ def check_frames(t_count: int, theta_max_per_frame, n_spread: int = 8):
     return jnp.concatenate([jnp.asarray(spread), worst])
 
 
-def frames(sp: Spatial, t, *, outputs, time) -> Evaluation:
-    """The outputs at times `t` from the $t$-independent coefficients (pure, jittable)."""
+def quadrature_check(sp: Spatial, t):
+    """The quadrature's error estimate at the check frames, without evaluating every frame.
+
+    Returns:
+        `(quad_error, check frame indices)`; `(0, None)` without a quadrature.
+    """
+    dtype = sp.omega_modes.dtype
+    if sp.nodes is None:
+        return jnp.zeros((), dtype), None
+    trig = _drive.phases(t, sp.omega_modes)
+    th_max = jnp.max(jnp.abs(sp.theta0 + _drive.theta_series(trig, sp.probe)), axis=1)
+    f = check_frames(t.shape[0], th_max)
+    th_g = sp.theta0 + _drive.theta_series(trig[f], sp.nodes)  # (F, G)
+    th_k = None
+    if sp.check_nodes is not None:
+        th_k = sp.theta0 + _drive.theta_series(trig[f], sp.check_nodes)
+    return sp.layout.error(th_g, th_k), f
+
+
+def frames(sp: Spatial, t, *, outputs, time, check=None) -> Evaluation:
+    """The outputs at times `t` from the $t$-independent coefficients (pure, jittable).
+
+    `check`: the `quadrature_check` of these coefficients at these times, when already computed
+    (it is then not computed again).
+    """
     dtype = sp.omega_modes.dtype
     trig = _drive.phases(t, sp.omega_modes)
     quad_err = time_err = jnp.zeros((), dtype)
@@ -151,16 +174,19 @@ def frames(sp: Spatial, t, *, outputs, time) -> Evaluation:
         dirs, th_max, time_err = time.directions(t, sp)
         r_all = sp.base[None, None, :] + dirs  # (T, O, 2): outputs first, r(L) last
         r_out, tip = r_all[:, : sp.n_out], r_all[:, -1]
-        if th_max is None:
-            th_max = jnp.max(jnp.abs(sp.theta0 + _drive.theta_series(trig, sp.probe)), axis=1)
-        f = check_frames(t.shape[0], th_max)
+        if check is None:
+            if th_max is None:
+                th_max = jnp.max(jnp.abs(sp.theta0 + _drive.theta_series(trig, sp.probe)), axis=1)
+            f = check_frames(t.shape[0], th_max)
+            th_g = sp.theta0 + _drive.theta_series(trig[f], sp.nodes)  # (F, G)
+            th_k = None
+            if sp.check_nodes is not None:
+                th_k = sp.theta0 + _drive.theta_series(trig[f], sp.check_nodes)
+            quad_err = sp.layout.error(th_g, th_k)
+        else:
+            quad_err, f = check
         if hasattr(time, "check"):  # the direct evaluation at the checked frames
             time_err = jnp.maximum(time_err, time.check(t[f], sp, dirs[f]))
-        th_g = sp.theta0 + _drive.theta_series(trig[f], sp.nodes)  # (F, G)
-        th_k = None
-        if sp.check_nodes is not None:
-            th_k = sp.theta0 + _drive.theta_series(trig[f], sp.check_nodes)
-        quad_err = sp.layout.error(th_g, th_k)
     theta = kappa = None
     if "theta" in outputs:
         theta = sp.theta0 + _drive.theta_series(trig, sp.theta_out)

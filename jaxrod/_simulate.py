@@ -10,7 +10,6 @@ this module checks the inputs, dispatches, refines the quadrature when asked to,
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 
 import equinox as eqx
@@ -30,7 +29,7 @@ from ._options import (
 )
 from ._profiles import _is_concrete
 from ._scene import Scene, check_structure
-from ._scheme import AbstractScheme, frames
+from ._scheme import AbstractScheme, frames, quadrature_check
 from ._validity import SimulationError, Validity
 
 #: Refinement stops after this many doublings of the panels.
@@ -140,8 +139,10 @@ def simulate(
     A pure function of its array inputs: `jax.jit`, `jax.grad` and `jax.vmap` (over scenes whose
     array leaves are stacked, or over `t`) apply. The quadrature is refined automatically (panels
     doubled up to 4 times until its error estimate meets the tolerance) when every input is
-    concrete and the rule's `panels` is None; under a transformation it runs at the initial panel
-    count and the validity report says whether that was enough.
+    concrete and the rule's `panels` is None: each candidate rule is judged by its estimate alone
+    (at the check frames), and the frames are evaluated once, with the rule chosen. Under a
+    transformation it runs at the initial panel count and the validity report says whether that
+    was enough.
 
     Args:
         scene: a `jaxrod.Scene`.
@@ -250,9 +251,12 @@ def simulate(
 
     auto = getattr(scheme.quadrature, "panels", 0) is None
     scheme = scheme.prepared(scene, s_j, concrete=scene_concrete and s_np is not None)
-    run = functools.partial(
-        _run,
+    refinements, sp, check = 0, None, None
+    if concrete and auto:
+        scheme, sp, check, refinements = _refine(scene, scheme, s_j, t_j, outputs, amplitude)
+    res = _run(
         scene,
+        scheme,
         s=s_j,
         t=t_j,
         outputs=outputs,
@@ -260,21 +264,10 @@ def simulate(
         kappa_limit=float(kappa_limit),
         concrete=concrete,
         chunk=chunk,
+        refinements=refinements,
+        sp=sp,
+        check=check,
     )
-    res = run(scheme, refinements=0)
-    if concrete and auto:
-        for refinements in range(1, MAX_REFINEMENTS + 1):
-            v = res.validity
-            # Refining helps a smooth θ that turns a few times; it cannot resolve a θ of
-            # thousands of radians (overflowing growth): report that instead of grinding.
-            if (
-                bool(v.quad_ok)
-                or not bool(v.finite & v.ode_ok)
-                or float(v.max_abs_theta) > REFINABLE_THETA
-            ):
-                break
-            scheme = scheme.refined()
-            res = run(scheme, refinements=refinements)
     if throw:
         if concrete:
             if not bool(res.validity.ok):
@@ -294,10 +287,78 @@ def simulate(
     return res
 
 
-def _run(scene, scheme, *, s, t, outputs, amplitude, kappa_limit, concrete, refinements, chunk):
-    """One simulation at fixed settings: the spatial stage, the choice of time evaluation (host
-    side, when the coefficients are concrete), the frames (in chunks of `chunk` frames)."""
-    sp = _spatial(scene, scheme, s, outputs, amplitude)
+def _refine(scene, scheme, s, t, outputs, amplitude):
+    """Panels doubled (up to `MAX_REFINEMENTS` times) until the quadrature's error estimate meets
+    its tolerance, judged by the estimate alone (no frame is evaluated before the rule is chosen).
+
+    Returns:
+        `(scheme, spatial, check, refinements)`: the chosen rule, its coefficients and its
+        `quadrature_check`.
+    """
+    for refinements in range(MAX_REFINEMENTS + 1):
+        sp, (err_arr, f, finite) = _spatial_checked(scene, scheme, s, t, outputs, amplitude)
+        if sp.nodes is None:
+            return scheme, sp, None, refinements
+        tol = getattr(scheme.quadrature, "tol", None)
+        # Refining helps a smooth θ that turns a few times; it cannot resolve a θ of thousands of
+        # radians (overflowing growth): report that instead of grinding.
+        # (host values through NumPy: no eager JAX operation, which compiles a program of its own)
+        err = float(np.asarray(err_arr))
+        L = float(np.asarray(scene.rod.length))
+        limit = default_quad_tol(t.dtype, L) if tol is None else tol
+        following = scheme.refined() if refinements < MAX_REFINEMENTS else None
+        if (
+            err <= limit
+            or not (bool(np.asarray(finite)) and bool(np.asarray(sp.ode_ok)))
+            or float(np.asarray(sp.max_abs_theta)) > REFINABLE_THETA
+            or following is None
+        ):
+            return scheme, sp, (err_arr, f), refinements
+        scheme = following
+    raise AssertionError("unreachable")
+
+
+@eqx.filter_jit
+def _spatial_checked(scene, scheme, s, t, outputs, amplitude):
+    """The spatial stage and, with a quadrature, its check: the estimate (with the rounding floor
+    `_frames` applies), the check frames, and whether the coefficients are finite."""
+    sp = scheme.spatial(scene, s, outputs=outputs, amplitude=amplitude)
+    if sp.nodes is None:
+        return sp, (None, None, None)
+    err, f = quadrature_check(sp, t)
+    finite = jnp.isfinite(sp.max_abs_theta) & jnp.isfinite(sp.max_abs_kappa) & jnp.isfinite(err)
+    L = scene.rod.length.astype(t.dtype)
+    return sp, (_with_floor(err, sp.max_abs_theta, L, t.dtype), f, finite)
+
+
+def _with_floor(quad_err, env_t, L, dtype):
+    """θ itself carries a rounding error ~ eps |θ|, which moves r by up to eps |θ| L; for a huge θ
+    (overflowing growth) cos θ is meaningless and the rule comparison alone could miss it."""
+    eps = float(jnp.finfo(dtype).eps)
+    quad_err = jnp.maximum(quad_err, 8 * eps * env_t * L)
+    return jnp.where(jnp.isfinite(quad_err), quad_err, jnp.inf)
+
+
+def _run(
+    scene,
+    scheme,
+    *,
+    s,
+    t,
+    outputs,
+    amplitude,
+    kappa_limit,
+    concrete,
+    refinements,
+    chunk,
+    sp=None,
+    check=None,
+):
+    """One simulation at fixed settings: the spatial stage (unless given), the choice of time
+    evaluation (host side, when the coefficients are concrete), the frames (in chunks of `chunk`
+    frames). `check`: the quadrature check already made (`_refine`), reused when unchunked."""
+    if sp is None:
+        sp = _spatial(scene, scheme, s, outputs, amplitude)
     time = scheme.time
     if sp.nodes is not None:
         time = time.resolved(sp, int(t.shape[0])) if concrete else time.traced(sp, int(t.shape[0]))
@@ -309,7 +370,7 @@ def _run(scene, scheme, *, s, t, outputs, amplitude, kappa_limit, concrete, refi
     rest = (s, time, outputs, amplitude, kappa_limit, info)
     n_t = int(t.shape[0])
     if chunk is None or chunk >= n_t:
-        return _frames(*args, t, *rest)
+        return _frames(*args, t, *rest, check)
     # chunks of equal size (one compilation; the last padded with its final time)
     parts = []
     for start in range(0, n_t, chunk):
@@ -317,7 +378,7 @@ def _run(scene, scheme, *, s, t, outputs, amplitude, kappa_limit, concrete, refi
         pad = chunk - piece.shape[0]
         if pad:
             piece = jnp.concatenate([piece, jnp.broadcast_to(piece[-1], (pad,))])
-        res = _frames(*args, piece, *rest)
+        res = _frames(*args, piece, *rest, None)
         n = chunk - pad
         parts.append(
             dataclasses.replace(
@@ -362,9 +423,9 @@ def _spatial(scene, scheme, s, outputs, amplitude):
 
 
 @eqx.filter_jit
-def _frames(length, sp, t, s, time, outputs, amplitude, kappa_limit, info) -> Result:
+def _frames(length, sp, t, s, time, outputs, amplitude, kappa_limit, info, check) -> Result:
     name, kind, nodes, panels, refinements, tol = info
-    ev = frames(sp, t, outputs=outputs, time=time)
+    ev = frames(sp, t, outputs=outputs, time=time, check=check)
     dtype = t.dtype
     finite = jnp.array(True)
     for v in (ev.r, ev.theta, ev.kappa, ev.tip):
@@ -372,21 +433,17 @@ def _frames(length, sp, t, s, time, outputs, amplitude, kappa_limit, info) -> Re
             finite = finite & jnp.all(jnp.isfinite(v))
     env_t, env_k = sp.max_abs_theta, sp.max_abs_kappa
     finite = finite & jnp.isfinite(env_t) & jnp.isfinite(env_k) & jnp.isfinite(ev.quad_error)
-    eps = float(jnp.finfo(dtype).eps)
     L = length.astype(dtype)
     quad_tol = default_quad_tol(dtype, L) if tol is None else tol
     quad_err = ev.quad_error
     if sp.nodes is not None:
-        # θ itself carries a rounding error ~ eps |θ|, which moves r by up to eps |θ| L; for a
-        # huge θ (overflowing growth) cos θ is meaningless and the rule comparison alone could
-        # miss it.
-        quad_err = jnp.maximum(quad_err, 8 * eps * env_t * L)
+        quad_err = _with_floor(quad_err, env_t, L, dtype)
     time_err = jnp.where(jnp.isfinite(ev.time_error), ev.time_error, jnp.inf)
     validity = Validity(
         finite=finite,
         ode_ok=jnp.asarray(sp.ode_ok),
         ode_steps=jnp.asarray(sp.ode_steps),
-        quad_error=jnp.where(jnp.isfinite(quad_err), quad_err, jnp.inf),
+        quad_error=quad_err,
         quad_tol=jnp.asarray(quad_tol, dtype),
         bvp_cond=jnp.where(jnp.isfinite(sp.bvp_cond), sp.bvp_cond, jnp.inf).astype(dtype),
         bvp_cond_limit=jnp.asarray(bvp_cond_limit(dtype), dtype),

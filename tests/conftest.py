@@ -1,6 +1,17 @@
 import os
 
-import jax
+# Compile the tests' programs with XLA's backend (LLVM) optimisation level 0: the same programs
+# (every XLA graph optimisation still runs), less optimised machine code, and about a third less
+# time for the suite, which is mostly compilation. JAXROD_TEST_XLA_OPT=default compiles as users'
+# runs do (the suite passes both ways); another value sets that level. Set before JAX starts its
+# CPU backend; child processes (CLI, multi-process tests) inherit it.
+_OPT = os.environ.get("JAXROD_TEST_XLA_OPT", "0").strip()
+if _OPT != "default" and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + f" --xla_backend_optimization_level={int(_OPT)}"
+    ).strip()
+
+import jax  # noqa: E402
 
 # the command line's compilation cache stays out of the tests (its own test sets it)
 os.environ.setdefault("JAXROD_CACHE_DIR", "off")

@@ -134,7 +134,8 @@ SHARDED = textwrap.dedent(
 
 
 def test_sharded_over_four_devices_equals_one_device():
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4"
+    env = dict(os.environ, XLA_FLAGS=flags.strip())
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     proc = subprocess.run(
         [sys.executable, "-c", SHARDED],
@@ -151,3 +152,21 @@ def test_sharded_over_four_devices_equals_one_device():
         assert diffs.pop("ok") == [True] * 5
         for k, d in diffs.items():
             assert d <= 1e-12 * L, (name, k, d)
+
+
+def test_refinement_chooses_the_rule_before_any_frame_is_evaluated(monkeypatch):
+    """Automatic refinement judges each panel count by the quadrature estimate alone: the frames are
+    evaluated once, at the chosen count, and the result is the one that count gives when fixed."""
+    from jaxrod import _simulate
+
+    scene = _scene(30.0, 0.5)  # turns too fast for the prefix scheme's initial 2 panels
+    calls = []
+    frames = _simulate._frames
+    monkeypatch.setattr(_simulate, "_frames", lambda *a: calls.append(a[-2]) or frames(*a))
+    res = jaxrod.simulate(scene, "prefix", s=S, t=T)
+    v = res.validity
+    assert v.refinements >= 1 and v.quad_panels == 2 * 2**v.refinements and bool(v.ok)
+    assert len(calls) == 1 and calls[0][3] == v.quad_panels  # info: (name, kind, nodes, panels..)
+    fixed = jaxrod.simulate(scene, jaxrod.Prefix(jaxrod.GaussPanels(12, v.quad_panels)), s=S, t=T)
+    np.testing.assert_array_equal(np.asarray(res.r), np.asarray(fixed.r))
+    assert float(fixed.validity.quad_error) == float(v.quad_error)
