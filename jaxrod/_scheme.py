@@ -141,8 +141,11 @@ def check_frames(t_count: int, theta_max_per_frame, n_spread: int = 8):
     return jnp.concatenate([jnp.asarray(spread), worst])
 
 
-def quadrature_check(sp: Spatial, t):
+def quadrature_check(sp: Spatial, t, theta_max_per_frame=None):
     """The quadrature's error estimate at the check frames, without evaluating every frame.
+
+    `theta_max_per_frame`: the largest $|\theta|$ of each frame where the time evaluation knows
+    it (else it is looked for at `sp.probe`); it picks the frame of largest $|\theta|$.
 
     Returns:
         `(quad_error, check frame indices)`; `(0, None)` without a quadrature.
@@ -151,7 +154,9 @@ def quadrature_check(sp: Spatial, t):
     if sp.nodes is None:
         return jnp.zeros((), dtype), None
     trig = _drive.phases(t, sp.omega_modes)
-    th_max = jnp.max(jnp.abs(sp.theta0 + _drive.theta_series(trig, sp.probe)), axis=1)
+    th_max = theta_max_per_frame
+    if th_max is None:
+        th_max = jnp.max(jnp.abs(sp.theta0 + _drive.theta_series(trig, sp.probe)), axis=1)
     f = check_frames(t.shape[0], th_max)
     th_g = sp.theta0 + _drive.theta_series(trig[f], sp.nodes)  # (F, G)
     th_k = None
@@ -174,17 +179,7 @@ def frames(sp: Spatial, t, *, outputs, time, check=None) -> Evaluation:
         dirs, th_max, time_err = time.directions(t, sp)
         r_all = sp.base[None, None, :] + dirs  # (T, O, 2): outputs first, r(L) last
         r_out, tip = r_all[:, : sp.n_out], r_all[:, -1]
-        if check is None:
-            if th_max is None:
-                th_max = jnp.max(jnp.abs(sp.theta0 + _drive.theta_series(trig, sp.probe)), axis=1)
-            f = check_frames(t.shape[0], th_max)
-            th_g = sp.theta0 + _drive.theta_series(trig[f], sp.nodes)  # (F, G)
-            th_k = None
-            if sp.check_nodes is not None:
-                th_k = sp.theta0 + _drive.theta_series(trig[f], sp.check_nodes)
-            quad_err = sp.layout.error(th_g, th_k)
-        else:
-            quad_err, f = check
+        quad_err, f = quadrature_check(sp, t, th_max) if check is None else check
         if hasattr(time, "check"):  # the direct evaluation at the checked frames
             time_err = jnp.maximum(time_err, time.check(t[f], sp, dirs[f]))
     theta = kappa = None
