@@ -1,9 +1,9 @@
 import os
 
 # Compile the tests' programs with XLA's backend (LLVM) optimisation level 0: the same programs
-# (every XLA graph optimisation still runs), less optimised machine code, and about a third less
-# time for the suite, which is mostly compilation. JAXROD_TEST_XLA_OPT=default compiles as users'
-# runs do (the suite passes both ways); another value sets that level. Set before JAX starts its
+# (every XLA graph optimisation still runs), less optimised machine code, and less time for the
+# suite, which is mostly compilation (875 s against 1041 s on 2 cores). JAXROD_TEST_XLA_OPT=default
+# compiles as users' runs do; another value sets that level. Set before JAX starts its
 # CPU backend; child processes (CLI, multi-process tests) inherit it.
 _OPT = os.environ.get("JAXROD_TEST_XLA_OPT", "0").strip()
 if _OPT != "default" and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
@@ -13,7 +13,7 @@ if _OPT != "default" and "xla_backend_optimization_level" not in os.environ.get(
 
 import jax  # noqa: E402
 
-# the command line's compilation cache stays out of the tests (its own test sets it)
+# the command line's persistent compilation cache stays out of the tests
 os.environ.setdefault("JAXROD_CACHE_DIR", "off")
 
 # float64 for accuracy: enabled here, at the application edge, never inside the library.
