@@ -3,8 +3,8 @@ import os
 # Compile the tests' programs with XLA's backend (LLVM) optimisation level 0: the same programs
 # (every XLA graph optimisation still runs), less optimised machine code, and less time for the
 # suite, which is mostly compilation (875-1024 s in three runs against 1041 s, 2 cores).
-# JAXROD_TEST_XLA_OPT=default compiles as users' runs do; another value sets that level. Set before JAX starts its
-# CPU backend; child processes (CLI, multi-process tests) inherit it.
+# JAXROD_TEST_XLA_OPT=default compiles as users' runs do; another value sets that level. Set
+# before JAX starts its CPU backend; child processes (CLI, multi-process tests) inherit it.
 _OPT = os.environ.get("JAXROD_TEST_XLA_OPT", "0").strip()
 if _OPT != "default" and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (
