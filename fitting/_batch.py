@@ -5,10 +5,12 @@ A *member* is one start of one target. The members of a group (targets whose pro
 same structure and array shapes: the same options and sampling) are stacked into one `Problem`
 batch (its arrays, `length`, `period` and `P0` with a leading axis) and carried through the same
 phases as a single fit (Adam, L-BFGS, Gauss–Newton polish) by one compiled, vmapped step per
-phase (`optax_step`, `polish_step`), sharded over the devices. Early stopping is per member: the
-host keeps each member's patience and rejection counts and masks the members that have stopped,
-so they keep their values while the others go on; a phase ends when every member has stopped or
-at its step limit. A group runs at the largest quadrature panel count its targets need.
+phase (`optax_step`, `polish_step`), sharded over the devices. Early stopping is per member, by the
+rules of a single fit (patience, rejections, a stalled line search): the host keeps each member's
+counts and masks the members that have stopped, so they keep their values while the others go on;
+a phase ends when every member has stopped or at its step limit. A vmapped step costs what its
+most expensive member costs (every member runs the longest line search of the batch), which is
+why a stalled line search ends a member's phase at once. A group runs at the largest quadrature panel count its targets need.
 
 Progress is checkpointed per group (`DIR/.batch/<group>.npz`) and every finished target writes
 `DIR/<stem>/batch.json`; rerunning the same batch skips finished targets and resumes a group where
@@ -35,8 +37,10 @@ from . import _initial, _problem
 from ._fit import FitResult, _arrays_to_tree, _perturbed_start, _tree_to_arrays
 from ._io import atomic_write_bytes, atomic_write_text
 from ._optimisers import (
+    STALLED_LINESEARCH,
     default_adam,
     default_lbfgs,
+    linesearch_steps,
     make_objective,
     optax_init,
     optax_step,
@@ -143,11 +147,28 @@ class _GroupFns:
 
         self.sharding = sharding
         self.phases = []
+        self.loss = eqx.filter_jit(eqx.filter_vmap(lambda p, x: p.loss(x)))
+
+        def objective_of(problem):
+            return make_objective(problem, config.method, config.inner_steps)
+
+        # one compiled loss and gradient at the start of both optax phases (as `fitting.fit`
+        # shares one); each phase's own start-up program is then only its optimiser's `init`
+        value_and_grad = eqx.filter_jit(
+            eqx.filter_vmap(
+                lambda problem, params, inner: jax.value_and_grad(
+                    objective_of(problem), has_aux=True
+                )(params, inner)
+            )
+        )
         for name, opt, n, patience, rejects in _phases(config):
             if opt is None:
+                start = eqx.filter_jit(
+                    eqx.filter_vmap(lambda p, inner, loss: polish_init(p, inner, 1e-3, loss))
+                )
 
-                def init(problem, params, inner):
-                    return polish_init(params, inner, 1e-3, problem.loss({**params, **inner}))
+                def init(problem, params, inner, start=start):
+                    return start(params, inner, self.loss(problem, {**params, **inner}))
 
                 def step(problem, carry):
                     return polish_step(problem, carry)
@@ -156,12 +177,13 @@ class _GroupFns:
                 opt = optax.with_extra_args_support(opt)
 
                 def fns(opt=opt):
-                    def objective_of(problem):
-                        return make_objective(problem, config.method, config.inner_steps)
+                    def from_values(params, inner, out):
+                        return optax_init(opt, lambda p, i: out, params, inner)
+
+                    start = eqx.filter_jit(eqx.filter_vmap(from_values))
 
                     def init(problem, params, inner):
-                        vg = jax.value_and_grad(objective_of(problem), has_aux=True)
-                        return optax_init(opt, vg, params, inner)
+                        return start(params, inner, value_and_grad(problem, params, inner))
 
                     def step(problem, carry):
                         obj = objective_of(problem)
@@ -178,14 +200,13 @@ class _GroupFns:
             self.phases.append(
                 (
                     name,
-                    eqx.filter_jit(eqx.filter_vmap(init)),
+                    init,
                     eqx.filter_jit(eqx.filter_vmap(masked)),
                     n,
                     patience,
                     rejects,
                 )
             )
-        self.loss = eqx.filter_jit(eqx.filter_vmap(lambda p, x: p.loss(x)))
 
     def put(self, tree):
         if self.sharding is None:
@@ -261,15 +282,24 @@ def _run_group(members, config, checkpoint, fns, progress, max_steps):
             carry = vstep(problems, carry, jnp.asarray(active))
             loss = np.asarray(carry.loss)
             rejects = np.asarray(carry.rejects)
+            ls = linesearch_steps(getattr(carry, "opt_state", None))
+            ls = np.zeros(n, int) if ls is None else np.asarray(ls)
             state["step"] += 1
             steps_now += 1
             for i in np.flatnonzero(active):
                 state["histories"][i].append((name, float(loss[i])))
+                stalled = False
                 if best[i] is None or loss[i] < best[i] * (1 - config.rtol):
                     best[i], since[i] = float(loss[i]), 0
                 else:
                     since[i] += 1
-                if since[i] >= patience or rejects[i] >= max_rejects or loss[i] <= 1e-28:
+                    stalled = ls[i] >= STALLED_LINESEARCH
+                if (
+                    stalled
+                    or since[i] >= patience
+                    or rejects[i] >= max_rejects
+                    or loss[i] <= 1e-28
+                ):
                     active[i] = False
             if progress is not None:
                 progress(name, state["step"], n_max, int(active.sum()), loss)

@@ -21,7 +21,15 @@ import jaxrod
 
 from . import _initial, _problem
 from ._io import atomic_write_bytes
-from ._optimisers import Carry, GaussNewtonPolish, Stepper, default_adam, default_lbfgs
+from ._optimisers import (
+    STALLED_LINESEARCH,
+    Carry,
+    GaussNewtonPolish,
+    Stepper,
+    default_adam,
+    default_lbfgs,
+    linesearch_steps,
+)
 from ._problem import FitConfig, Problem
 from ._target import Target, load_target
 
@@ -389,12 +397,16 @@ def fit(
                         rms=f"{problem.length * math.sqrt(max(loss, 0)):.4g}",
                     )
                     best = state["best"]
+                    stalled = False
                     if best is None or loss < best * (1 - config.rtol):
                         state["best"], state["since"] = loss, 0
                     else:
                         state["since"] += 1
+                        ls = linesearch_steps(getattr(carry, "opt_state", None))
+                        stalled = ls is not None and int(ls) >= STALLED_LINESEARCH
                     if (
-                        state["since"] >= patience[ph]
+                        stalled
+                        or state["since"] >= patience[ph]
                         or int(carry.rejects) >= max_rejects[ph]
                         or loss <= 1e-28
                     ):

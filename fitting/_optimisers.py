@@ -44,8 +44,9 @@ def lm_step(res_fn, x, lam, f_ref=None):
             finite).
 
     Returns:
-        `(x, lam, f, f_before, accepted)`: the new point (or `x`), the new damping, the loss there,
-        the loss before, and whether the step was accepted.
+        `(x, lam, f, f_before, accepted, f_candidate)`: the new point (or `x`), the new damping,
+        the loss there, the loss before, whether the step was accepted, and the loss at the
+        proposed point (accepted or not).
     """
     r, jvp = jax.linearize(res_fn, x)
     J = jax.vmap(jvp, out_axes=1)(jnp.eye(x.size, dtype=x.dtype))
@@ -62,12 +63,14 @@ def lm_step(res_fn, x, lam, f_ref=None):
         ok = ok & jnp.isfinite(f)
     ok = ok & (f_new <= f_ref)
     lam = jnp.clip(jnp.where(ok, lam * 0.3, lam * 10.0), 1e-12, 1e12)
-    return jnp.where(ok, x_new, x), lam, jnp.where(ok, f_new, f_ref), f, ok
+    return jnp.where(ok, x_new, x), lam, jnp.where(ok, f_new, f_ref), f, ok, f_new
 
 
 def _lm_loop(problem: Problem, outer: dict, inner: dict, steps: int, damping, rtol=1e-12) -> dict:
-    """At most `steps` Levenberg–Marquardt iterations in `inner`, stopping once an accepted step
-    improves the loss by less than `rtol` (relative). Not meant to be differentiated."""
+    """At most `steps` Levenberg–Marquardt iterations in `inner`, stopping once a step (accepted
+    or not) changes the loss by less than `rtol` (relative): at the inner optimum every proposal
+    is rejected by rounding, and further iterations (each a Jacobian) cannot help. Not meant to be
+    differentiated."""
     x0, unravel = ravel_pytree(inner)
     if x0.size == 0 or steps == 0:
         return inner
@@ -82,8 +85,8 @@ def _lm_loop(problem: Problem, outer: dict, inner: dict, steps: int, damping, rt
 
     def body(carry):
         k, x, lam, _ = carry
-        x, lam, f_new, f, ok = lm_step(res_fn, x, lam)
-        done = (ok & (f - f_new <= rtol * f)) | ~jnp.isfinite(f)
+        x, lam, _, f, _, f_cand = lm_step(res_fn, x, lam)
+        done = (jnp.abs(f - f_cand) <= rtol * f) | ~jnp.isfinite(f)
         return k + 1, x, lam, done
 
     init = (jnp.asarray(0), x0, jnp.asarray(damping, x0.dtype), jnp.asarray(False))
@@ -204,6 +207,20 @@ def optax_step(opt, objective, value_and_grad, carry: Carry) -> Carry:
     return _strong(new)
 
 
+#: A step whose line search needed at least this many evaluations and still did not improve the
+#: loss by `FitConfig.rtol` ends its phase (the loss is at the rounding floor of what the phase can
+#: do; the Gauss–Newton polish takes over). Without it such a member runs up to `patience` more
+#: steps of about 20 evaluations each, and in a vmapped batch every member waits for it.
+STALLED_LINESEARCH = 10
+
+
+def linesearch_steps(opt_state):
+    """The line search's evaluations in the last step (an array), or None for an optimiser
+    without one (Adam)."""
+    info = optax.tree_utils.tree_get(opt_state, "info")
+    return None if info is None else getattr(info, "num_linesearch_steps", None)
+
+
 class Stepper:
     """The `init` and jitted `step` of one optimiser on one problem.
 
@@ -285,7 +302,7 @@ def polish_step(problem: Problem, carry: LMCarry) -> LMCarry:
     def res_fn(xv):
         return problem.residuals(unravel(xv), adjoint=diffrax.ForwardMode())
 
-    x, lam, loss, _, ok = lm_step(res_fn, x, carry.lam, carry.loss)
+    x, lam, loss, _, ok, _ = lm_step(res_fn, x, carry.lam, carry.loss)
     new = LMCarry(
         params=unravel(x),
         inner={},

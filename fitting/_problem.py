@@ -82,7 +82,9 @@ class FitConfig:
         polish_steps: Levenberg–Marquardt steps on all parameters at the end (0 skips it).
         inner_steps: at most this many Gauss-Newton iterations of the variable projection per
             loss evaluation (warm-started; they stop once converged).
-        patience, rtol: early stopping (relative improvement below rtol for `patience` steps).
+        patience, rtol: early stopping (relative improvement below rtol for `patience` steps;
+            an L-BFGS step without that improvement whose line search needed
+            `fitting._optimisers.STALLED_LINESEARCH` or more evaluations ends the phase at once).
         max_points: use at most this many centre-line points (evenly spread) in the loss.
         seed: random seed for the perturbed starts.
         quad_panels: quadrature panels for the fit (None: chosen from the initial scene).

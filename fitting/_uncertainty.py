@@ -13,9 +13,11 @@ $10^{-6}L$."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -28,16 +30,29 @@ POORLY = 0.1
 NOISE_FLOOR = 1e-6  # units of L, per coordinate
 
 
-def jacobian(problem: P.Problem, params: dict):
-    """(J, names, x): the Jacobian of the residuals w.r.t. every fitted scalar, in natural units."""
-    keys = [k for k in P.FIT_NAMES if k in params]
-    sub = {k: params[k] for k in keys}
+@eqx.filter_jit
+def _jacobian(problem: P.Problem, sub: dict):
     x, unravel = ravel_pytree(sub)
 
     def res(xv):
         return problem.residuals(unravel(xv), adjoint=diffrax.ForwardMode())
 
-    J = jax.jit(jax.jacfwd(res))(x)
+    return jax.jacfwd(res)(x)
+
+
+def jacobian(problem: P.Problem, params: dict):
+    """(J, names, x): the Jacobian of the residuals w.r.t. every fitted scalar, in natural units."""
+    keys = [k for k in P.FIT_NAMES if k in params]
+    sub = {k: params[k] for k in keys}
+    x, _ = ravel_pytree(sub)
+    # length, period and P0 as arrays: one compiled Jacobian serves every target of a batch
+    traced = dataclasses.replace(
+        problem,
+        length=jnp.asarray(problem.length, float),
+        period=jnp.asarray(problem.period, float),
+        P0=jnp.asarray(problem.P0, float),
+    )
+    J = _jacobian(traced, sub)
     names_by_key = P.parameter_names(problem)
     # ravel_pytree orders dict keys sorted
     names = [n for k in sorted(sub) for n in names_by_key[k]]
