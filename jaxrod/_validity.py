@@ -5,8 +5,16 @@ from __future__ import annotations
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float, Int
+
+
+def _xp(*values):
+    """`jnp` when any value is traced, else NumPy: a concrete report is judged on the host, with
+    no eager JAX operation (each compiles a small program on its first use in a process)."""
+    return jnp if any(isinstance(v, jax.core.Tracer) for v in values) else np
 
 
 class SimulationError(RuntimeError):
@@ -63,38 +71,58 @@ class Validity(eqx.Module):
 
     @property
     def quad_ok(self):
-        return self.quad_error <= self.quad_tol
+        xp = _xp(self.quad_error, self.quad_tol)
+        return xp.asarray(self.quad_error) <= xp.asarray(self.quad_tol)
 
     @property
     def time_ok(self):
         """The time evaluation's own error (spectral truncation) is within `quad_tol` too."""
-        return self.time_error <= self.quad_tol
+        xp = _xp(self.time_error, self.quad_tol)
+        return xp.asarray(self.time_error) <= xp.asarray(self.quad_tol)
 
     @property
     def bvp_ok(self):
-        return self.bvp_cond <= self.bvp_cond_limit
+        xp = _xp(self.bvp_cond, self.bvp_cond_limit)
+        return xp.asarray(self.bvp_cond) <= xp.asarray(self.bvp_cond_limit)
 
     @property
     def structure_ok(self):
         """$R$, $\\rho$, $B$ positive and finite at every evaluated point."""
-        return jnp.isfinite(self.min_structure) & (self.min_structure > 0)
+        xp = _xp(self.min_structure)
+        m = xp.asarray(self.min_structure)
+        return xp.isfinite(m) & (m > 0)
 
     @property
     def ok(self):
         """The numerics can be trusted: finite, solved, resolved, well-conditioned."""
-        return (
-            self.finite
-            & self.ode_ok
-            & self.quad_ok
-            & self.time_ok
-            & self.bvp_ok
-            & self.structure_ok
-        )
+        xp = _xp(*self._figures())
+        parts = (self.finite, self.ode_ok, self.quad_ok, self.time_ok, self.bvp_ok)
+        out = xp.asarray(self.structure_ok)
+        for part in parts:
+            out = xp.asarray(part) & out
+        return out
 
     @property
     def model_ok(self):
         """`ok`, and the small-curvature assumption of the model holds."""
-        return self.ok & (self.max_abs_kappa <= self.kappa_limit)
+        xp = _xp(*self._figures())
+        return xp.asarray(self.ok) & (
+            xp.asarray(self.max_abs_kappa) <= xp.asarray(self.kappa_limit)
+        )
+
+    def _figures(self):
+        return (
+            self.finite,
+            self.ode_ok,
+            self.quad_error,
+            self.quad_tol,
+            self.time_error,
+            self.bvp_cond,
+            self.bvp_cond_limit,
+            self.min_structure,
+            self.max_abs_kappa,
+            self.kappa_limit,
+        )
 
     def problems(self) -> list[str]:
         """Human-readable list of what is wrong (empty when `model_ok`)."""
@@ -123,7 +151,7 @@ class Validity(eqx.Module):
                 f"ill-conditioned boundary-value system: cond {float(self.bvp_cond):.3g} > "
                 f"{float(self.bvp_cond_limit):.3g}"
             )
-        if bool(self.max_abs_kappa > self.kappa_limit) or not math.isfinite(
+        if float(self.max_abs_kappa) > float(self.kappa_limit) or not math.isfinite(
             float(self.max_abs_kappa)
         ):
             out.append(
@@ -135,7 +163,7 @@ class Validity(eqx.Module):
     def as_dict(self) -> dict:
         """Plain Python values, for JSON reports."""
         d = {
-            name: (bool(v) if jnp.asarray(v).dtype == bool else float(v))
+            name: (bool(v) if np.asarray(v).dtype == bool else float(v))
             for name, v in [
                 ("ok", self.ok),
                 ("model_ok", self.model_ok),

@@ -6,6 +6,8 @@ import os
 # JAXROD_TEST_XLA_OPT=default compiles as users' runs do; another value sets that level. Set
 # before JAX starts its CPU backend; child processes (CLI, multi-process tests) inherit it.
 _OPT = os.environ.get("JAXROD_TEST_XLA_OPT", "0").strip()
+if _OPT != "default" and not (_OPT.isdigit() and int(_OPT) <= 3):
+    raise ValueError(f"`JAXROD_TEST_XLA_OPT` must be 'default' or 0-3, got {_OPT!r}.")
 if _OPT != "default" and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (
         os.environ.get("XLA_FLAGS", "") + f" --xla_backend_optimization_level={int(_OPT)}"
