@@ -8,9 +8,10 @@ phases as a single fit (Adam, L-BFGS, Gauss–Newton polish) by one compiled, vm
 phase (`optax_step`, `polish_step`), sharded over the devices. Early stopping is per member, by the
 rules of a single fit (patience, rejections, a stalled line search): the host keeps each member's
 counts and masks the members that have stopped, so they keep their values while the others go on;
-a phase ends when every member has stopped or at its step limit. A vmapped step costs what its
-most expensive member costs (every member runs the longest line search of the batch), which is
-why a stalled line search ends a member's phase at once. A group runs at the largest quadrature panel count its targets need.
+a phase ends when every member has stopped or at its step limit (`early_stop`). A vmapped step
+costs what its most expensive member costs (every member runs the longest line search of the
+batch), which is why a stalled line search ends a member's phase at once. A group runs at the
+largest quadrature panel count its targets need.
 
 Progress is checkpointed per group (`DIR/.batch/<group>.npz`) and every finished target writes
 `DIR/<stem>/batch.json`; rerunning the same batch skips finished targets and resumes a group where
@@ -37,9 +38,9 @@ from . import _initial, _problem
 from ._fit import FitResult, _arrays_to_tree, _perturbed_start, _tree_to_arrays
 from ._io import atomic_write_bytes, atomic_write_text
 from ._optimisers import (
-    STALLED_LINESEARCH,
     default_adam,
     default_lbfgs,
+    early_stop,
     linesearch_steps,
     make_objective,
     optax_init,
@@ -283,23 +284,22 @@ def _run_group(members, config, checkpoint, fns, progress, max_steps):
             loss = np.asarray(carry.loss)
             rejects = np.asarray(carry.rejects)
             ls = linesearch_steps(getattr(carry, "opt_state", None))
-            ls = np.zeros(n, int) if ls is None else np.asarray(ls)
+            ls = None if ls is None else np.asarray(ls)
             state["step"] += 1
             steps_now += 1
             for i in np.flatnonzero(active):
                 state["histories"][i].append((name, float(loss[i])))
-                stalled = False
-                if best[i] is None or loss[i] < best[i] * (1 - config.rtol):
-                    best[i], since[i] = float(loss[i]), 0
-                else:
-                    since[i] += 1
-                    stalled = ls[i] >= STALLED_LINESEARCH
-                if (
-                    stalled
-                    or since[i] >= patience
-                    or rejects[i] >= max_rejects
-                    or loss[i] <= 1e-28
-                ):
+                best[i], since[i], stop = early_stop(
+                    loss[i],
+                    best[i],
+                    since[i],
+                    rtol=config.rtol,
+                    patience=patience,
+                    rejects=rejects[i],
+                    max_rejects=max_rejects,
+                    linesearch=None if ls is None else ls[i],
+                )
+                if stop:
                     active[i] = False
             if progress is not None:
                 progress(name, state["step"], n_max, int(active.sum()), loss)

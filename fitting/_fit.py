@@ -22,12 +22,12 @@ import jaxrod
 from . import _initial, _problem
 from ._io import atomic_write_bytes
 from ._optimisers import (
-    STALLED_LINESEARCH,
     Carry,
     GaussNewtonPolish,
     Stepper,
     default_adam,
     default_lbfgs,
+    early_stop,
     linesearch_steps,
 )
 from ._problem import FitConfig, Problem
@@ -396,20 +396,17 @@ def fit(
                         phase=names[ph],
                         rms=f"{problem.length * math.sqrt(max(loss, 0)):.4g}",
                     )
-                    best = state["best"]
-                    stalled = False
-                    if best is None or loss < best * (1 - config.rtol):
-                        state["best"], state["since"] = loss, 0
-                    else:
-                        state["since"] += 1
-                        ls = linesearch_steps(getattr(carry, "opt_state", None))
-                        stalled = ls is not None and int(ls) >= STALLED_LINESEARCH
-                    if (
-                        stalled
-                        or state["since"] >= patience[ph]
-                        or int(carry.rejects) >= max_rejects[ph]
-                        or loss <= 1e-28
-                    ):
+                    state["best"], state["since"], stop = early_stop(
+                        loss,
+                        state["best"],
+                        state["since"],
+                        rtol=config.rtol,
+                        patience=patience[ph],
+                        rejects=carry.rejects,
+                        max_rejects=max_rejects[ph],
+                        linesearch=linesearch_steps(getattr(carry, "opt_state", None)),
+                    )
+                    if stop:
                         bar.update(n_max - state["phase_step"])
                         break
                 timings[names[ph]] = timings.get(names[ph], 0.0) + time.perf_counter() - t_phase

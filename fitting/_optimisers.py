@@ -221,6 +221,30 @@ def linesearch_steps(opt_state):
     return None if info is None else getattr(info, "num_linesearch_steps", None)
 
 
+def early_stop(loss, best, since, *, rtol, patience, rejects, max_rejects, linesearch=None):
+    """One step's early-stopping rule, the same for `fitting.fit` and each member of a batch.
+
+    Args:
+        loss: the loss after the step; best, since: the best loss so far (None at a phase's start)
+            and the steps since it improved by `rtol` (relative).
+        rejects: consecutive rejected steps; linesearch: the step's line-search evaluations (None
+            without a line search).
+
+    Returns:
+        `(best, since, stop)`: the phase ends when `since` reaches `patience`, `rejects` reaches
+        `max_rejects`, the loss is zero, or a step without improvement needed a stalled line search
+        (`STALLED_LINESEARCH`).
+    """
+    stalled = False
+    if best is None or loss < best * (1 - rtol):
+        best, since = float(loss), 0
+    else:
+        since += 1
+        stalled = linesearch is not None and int(linesearch) >= STALLED_LINESEARCH
+    stop = stalled or since >= patience or int(rejects) >= max_rejects or loss <= 1e-28
+    return best, since, stop
+
+
 class Stepper:
     """The `init` and jitted `step` of one optimiser on one problem.
 

@@ -295,7 +295,8 @@ def _refine(scene, scheme, s, t, outputs, amplitude):
         `(scheme, spatial, check, refinements)`: the chosen rule, its coefficients and its
         `quadrature_check`.
     """
-    for refinements in range(MAX_REFINEMENTS + 1):
+    refinements = 0
+    while True:
         sp, (err_arr, f, finite) = _spatial_checked(scene, scheme, s, t, outputs, amplitude)
         if sp.nodes is None:
             return scheme, sp, None, refinements
@@ -314,8 +315,7 @@ def _refine(scene, scheme, s, t, outputs, amplitude):
             or following is None
         ):
             return scheme, sp, (err_arr, f), refinements
-        scheme = following
-    raise AssertionError("unreachable")
+        scheme, refinements = following, refinements + 1
 
 
 @eqx.filter_jit

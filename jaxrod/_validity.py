@@ -11,12 +11,6 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 
-def _xp(*values):
-    """`jnp` when any value is traced, else NumPy: a concrete report is judged on the host, with
-    no eager JAX operation (each compiles a small program on its first use in a process)."""
-    return jnp if any(isinstance(v, jax.core.Tracer) for v in values) else np
-
-
 class SimulationError(RuntimeError):
     """A solve that overflowed, failed, or could not be resolved (see the validity report)."""
 
@@ -69,49 +63,11 @@ class Validity(eqx.Module):
             return "8th-order rule on the output grid"
         return f"{self.quad_panels} panel(s) x {self.quad_nodes} Gauss nodes"
 
-    @property
-    def quad_ok(self):
-        xp = _xp(self.quad_error, self.quad_tol)
-        return xp.asarray(self.quad_error) <= xp.asarray(self.quad_tol)
-
-    @property
-    def time_ok(self):
-        """The time evaluation's own error (spectral truncation) is within `quad_tol` too."""
-        xp = _xp(self.time_error, self.quad_tol)
-        return xp.asarray(self.time_error) <= xp.asarray(self.quad_tol)
-
-    @property
-    def bvp_ok(self):
-        xp = _xp(self.bvp_cond, self.bvp_cond_limit)
-        return xp.asarray(self.bvp_cond) <= xp.asarray(self.bvp_cond_limit)
-
-    @property
-    def structure_ok(self):
-        """$R$, $\\rho$, $B$ positive and finite at every evaluated point."""
-        xp = _xp(self.min_structure)
-        m = xp.asarray(self.min_structure)
-        return xp.isfinite(m) & (m > 0)
-
-    @property
-    def ok(self):
-        """The numerics can be trusted: finite, solved, resolved, well-conditioned."""
-        xp = _xp(*self._figures())
-        parts = (self.finite, self.ode_ok, self.quad_ok, self.time_ok, self.bvp_ok)
-        out = xp.asarray(self.structure_ok)
-        for part in parts:
-            out = xp.asarray(part) & out
-        return out
-
-    @property
-    def model_ok(self):
-        """`ok`, and the small-curvature assumption of the model holds."""
-        xp = _xp(*self._figures())
-        return xp.asarray(self.ok) & (
-            xp.asarray(self.max_abs_kappa) <= xp.asarray(self.kappa_limit)
-        )
-
-    def _figures(self):
-        return (
+    def _xp(self):
+        """`jnp` when any figure is traced, else NumPy: a concrete report is judged on the host,
+        with no eager JAX operation (each compiles a small program on its first use in a
+        process). One choice for every property, so that they combine."""
+        figures = (
             self.finite,
             self.ode_ok,
             self.quad_error,
@@ -123,6 +79,49 @@ class Validity(eqx.Module):
             self.max_abs_kappa,
             self.kappa_limit,
         )
+        return jnp if any(isinstance(v, jax.core.Tracer) for v in figures) else np
+
+    @property
+    def quad_ok(self):
+        xp = self._xp()
+        return xp.asarray(self.quad_error) <= xp.asarray(self.quad_tol)
+
+    @property
+    def time_ok(self):
+        """The time evaluation's own error (spectral truncation) is within `quad_tol` too."""
+        xp = self._xp()
+        return xp.asarray(self.time_error) <= xp.asarray(self.quad_tol)
+
+    @property
+    def bvp_ok(self):
+        xp = self._xp()
+        return xp.asarray(self.bvp_cond) <= xp.asarray(self.bvp_cond_limit)
+
+    @property
+    def structure_ok(self):
+        """$R$, $\\rho$, $B$ positive and finite at every evaluated point."""
+        xp = self._xp()
+        m = xp.asarray(self.min_structure)
+        return xp.isfinite(m) & (m > 0)
+
+    @property
+    def ok(self):
+        """The numerics can be trusted: finite, solved, resolved, well-conditioned."""
+        xp = self._xp()
+        return (
+            xp.asarray(self.finite)
+            & xp.asarray(self.ode_ok)
+            & self.quad_ok
+            & self.time_ok
+            & self.bvp_ok
+            & self.structure_ok
+        )
+
+    @property
+    def model_ok(self):
+        """`ok`, and the small-curvature assumption of the model holds."""
+        xp = self._xp()
+        return self.ok & (xp.asarray(self.max_abs_kappa) <= xp.asarray(self.kappa_limit))
 
     def problems(self) -> list[str]:
         """Human-readable list of what is wrong (empty when `model_ok`)."""
