@@ -18,6 +18,7 @@ import numpy as np
 
 from . import _drive, _ode, _quadrature
 from ._options import amplitude_factor, default_tolerances
+from ._programs import stored_jit
 from ._quadrature import GaussPanels
 from ._scheme import AbstractScheme, Spatial, structure_minimum
 from ._time import AbstractTimeEvaluation, Auto
@@ -250,7 +251,7 @@ class Prefix(AbstractScheme):
         )
 
 
-@eqx.filter_jit
+@stored_jit
 def _squarings_jit(scene, s):
     table = _drive.ModeTable.of(scene.drive)
     omega, _, _ = _drive.frequencies(table, scene.drive.P, s.dtype)

@@ -24,6 +24,7 @@ from ._options import (
     check_choice,
 )
 from ._profiles import AbstractProfile, _is_concrete, _scalar, as_profile
+from ._programs import stored_jit
 
 
 def _check_positive(value, name: str) -> None:
@@ -338,7 +339,7 @@ class Scene(eqx.Module):
 CHECK_POINTS = 513
 
 
-@eqx.filter_jit
+@stored_jit
 def _structure_values(rod, grid):
     out = {
         "radius": jax.vmap(rod.radius)(grid),

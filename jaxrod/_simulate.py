@@ -28,6 +28,7 @@ from ._options import (
     default_quad_tol,
 )
 from ._profiles import _is_concrete
+from ._programs import stored_jit
 from ._scene import Scene, check_structure
 from ._scheme import AbstractScheme, frames, quadrature_check
 from ._validity import SimulationError, Validity
@@ -318,7 +319,7 @@ def _refine(scene, scheme, s, t, outputs, amplitude):
         scheme, refinements = following, refinements + 1
 
 
-@eqx.filter_jit
+@stored_jit
 def _spatial_checked(scene, scheme, s, t, outputs, amplitude):
     """The spatial stage and, with a quadrature, its check: the estimate (with the rounding floor
     `_frames` applies), the check frames, and whether the coefficients are finite."""
@@ -417,12 +418,12 @@ def _join(parts, t):
     )
 
 
-@eqx.filter_jit
+@stored_jit
 def _spatial(scene, scheme, s, outputs, amplitude):
     return scheme.spatial(scene, s, outputs=outputs, amplitude=amplitude)
 
 
-@eqx.filter_jit
+@stored_jit
 def _frames(length, sp, t, s, time, outputs, amplitude, kappa_limit, info, check) -> Result:
     name, kind, nodes, panels, refinements, tol = info
     ev = frames(sp, t, outputs=outputs, time=time, check=check)

@@ -7,6 +7,7 @@ second run of the same command skips XLA compilation.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
 import warnings
@@ -40,8 +41,13 @@ def _writable(folder: Path) -> bool:
         return False
 
 
-def configure_application(*, x64: bool = True, cache: bool = True) -> str:
+def configure_application(*, x64: bool = True, cache: bool = True, programs: bool = True) -> str:
     """Enable float64 and (when possible) the persistent compilation cache.
+
+    With `programs`, jaxrod's own jitted stages are also kept there in exported form
+    (`jax.export`, in `<cache>/programs`), so that a later run of the same command neither traces
+    nor lowers them (`jaxrod._programs`); a program is keyed on jaxrod's source, the library
+    versions, the argument shapes and the static options, and is used only by the same code.
 
     The cache is used when its directory can be created and written; a directory that exists but
     is read-only (a shared, pre-filled cache) is read and never written (JAX's warnings about the
@@ -69,4 +75,71 @@ def configure_application(*, x64: bool = True, cache: bool = True) -> str:
     # cache every compilation: the CLI's are each a fraction of a second to a few seconds
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    if programs:
+        from .._programs import install_store
+
+        install_store(ProgramFiles(folder / "programs", writable=state == "on"))
     return f"compilation cache: {state} ({folder})"
+
+
+def source_hash() -> str:
+    """A digest of jaxrod's own source files, of the versions of the libraries its programs are
+    built from, and of the processor (stored programs are compiled code): a stored program is used
+    only by the code that compiled it, on the same kind of machine."""
+    import platform
+    from importlib import metadata
+
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for name in ("jax", "jaxlib", "diffrax", "equinox", "lineax", "optimistix"):
+        try:
+            version = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            version = "-"
+        digest.update(f"{name} {version}\n".encode())
+    # compiled code is for this processor: its model and instruction-set flags
+    digest.update(f"{platform.machine()} {platform.processor()}\n".encode())
+    try:
+        with open("/proc/cpuinfo", "rb") as f:
+            digest.update(
+                b"".join(
+                    sorted(set(line for line in f if line.startswith((b"flags", b"model name"))))
+                )
+            )
+    except OSError:
+        pass
+    for path in sorted(root.rglob("*.py")):
+        digest.update(str(path.relative_to(root)).encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+class ProgramFiles:
+    """Stored programs (`jaxrod._programs`) as files `<key>.jaxprog` in a folder, written
+    atomically; a read-only folder is read and never written."""
+
+    def __init__(self, folder: Path, *, writable: bool = True):
+        self.folder = Path(folder)
+        self.writable = writable
+        self.salt = source_hash()
+
+    def load(self, key: str) -> bytes | None:
+        try:
+            return (self.folder / f"{key}.jaxprog").read_bytes()
+        except OSError:
+            return None
+
+    def save(self, key: str, blob: bytes) -> None:
+        if not self.writable:
+            return
+        self.folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=".tmp-")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(blob)
+            os.replace(tmp, self.folder / f"{key}.jaxprog")
+        except OSError:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass

@@ -1,0 +1,252 @@
+"""Stored programs: jitted functions whose exported form (`jax.export`) an application may keep.
+
+A first call of a jitted function in a fresh process traces and lowers it before XLA compiles it
+(or finds it in JAX's persistent compilation cache). For a short command-line run that is most of
+its time. `stored_jit` is `equinox.filter_jit`, except when an application has installed a program
+store (`install_store`, done by `jaxrod.io.configure_application` for the command line): then a call
+with concrete arguments looks its program up by a key of everything it depends on (the function,
+the static arguments, the array shapes and dtypes, the versions of jaxrod's source and of its
+libraries, the float64 flag, `XLA_FLAGS`), runs the stored program when there is one, and exports
+and stores it otherwise. The store itself (files) lives outside the numerical core.
+
+A call is never stored -- it runs as `filter_jit` -- when its arguments are traced (under `jit`,
+`grad`, `vmap`), when a static argument is not plain data (a function, an object whose `repr` is
+its address), or when a pytree node's class comes from outside jaxrod and its libraries (its code
+could change without the key noticing). A function that cannot be exported (one with a host
+callback: the continuous scheme's diffrax solve checks its `SaveAt(ts)` with `equinox.error_if`) is
+remembered as such and runs as `filter_jit`. A stored program that cannot be read is replaced.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import pickle
+from collections.abc import Callable
+from typing import Protocol
+
+import equinox as eqx
+import jax
+import numpy as np
+
+#: Modules whose pytree node classes may appear in a stored program's arguments and outputs.
+TRUSTED_MODULES = ("jaxrod", "diffrax", "equinox", "optimistix", "lineax", "builtins", "jax")
+_PLAIN = (str, int, float, complex, bool, type(None), np.generic)
+
+
+class ProgramStore(Protocol):
+    """Where stored programs are kept: bytes by key (a hex digest)."""
+
+    salt: str  # what the key must also depend on: the application's hash of jaxrod's source
+
+    def load(self, key: str) -> bytes | None: ...
+
+    def save(self, key: str, blob: bytes) -> None: ...
+
+
+_STORE: ProgramStore | None = None
+#: Counters, for tests: programs loaded and exported, functions found not exportable, calls run
+#: without the store, stored programs that could not be read.
+STATS = {"loaded": 0, "exported": 0, "unexportable": 0, "unstored": 0, "failed": 0}
+#: What the store holds for a function that cannot be exported.
+_UNEXPORTABLE = "unexportable"
+
+
+def install_store(store: ProgramStore | None) -> None:
+    """Use `store` for every `stored_jit` function from now on (None: plain `filter_jit`)."""
+    global _STORE
+    _STORE = store
+    _Stored.programs.clear()
+
+
+class _Slot:
+    """Stands for the i-th array output in a stored output skeleton."""
+
+    def __init__(self, i):
+        self.i = i
+
+
+def _node_types(treedef, acc):
+    data = treedef.node_data()
+    if data is not None:
+        acc.add(data[0])
+    for child in treedef.children():
+        _node_types(child, acc)
+    return acc
+
+
+@functools.lru_cache(maxsize=256)
+def _trusted(treedef) -> bool:
+    for cls in _node_types(treedef, set()):
+        if cls.__module__.split(".")[0] not in TRUSTED_MODULES:
+            return False
+    return "0x" not in str(treedef)
+
+
+def _aval(x):
+    # Weak types are not part of it: a stored program's outputs come back strongly typed (an
+    # integer counter traced as weak comes back strong), and a program exported for strong inputs
+    # computes the same for weak ones whenever the other operands have the same or a wider dtype
+    # (jaxrod's arrays are all of one float dtype).
+    return (tuple(x.shape), str(x.dtype))
+
+
+class _Stored:
+    programs: dict = {}  # key -> (exported, skeleton), shared by all stored functions
+
+    def __init__(self, fn):
+        self.fn = fn
+        self.jitted = eqx.filter_jit(fn)
+        self.name = f"{fn.__module__}.{fn.__qualname__}"
+        self.keys = {}  # the digest of each call signature seen (the digest is ~0.5 ms)
+        functools.update_wrapper(self, fn)
+
+    def __get__(self, obj, objtype=None):  # as a method: bind like a function
+        return self if obj is None else functools.partial(self, obj)
+
+    def __call__(self, *args, **kwargs):
+        store = _STORE
+        if store is None:
+            return self.jitted(*args, **kwargs)
+        key, dyn, static, dtree = self._key(store, args, kwargs)
+        if key is None:
+            STATS["unstored"] += 1
+            return self.jitted(*args, **kwargs)
+        program = self.programs.get(key)
+        if program is None:
+            program = self._load(store, key)
+        if program is None:
+            program = self._export(store, key, dyn, static, dtree)
+        if program is _UNEXPORTABLE:
+            STATS["unstored"] += 1
+            return self.jitted(*args, **kwargs)
+        compiled, leaves, otree = program
+        outs = compiled(*dyn)
+        return jax.tree.unflatten(otree, [outs[x.i] if isinstance(x, _Slot) else x for x in leaves])
+
+    def _key(self, store, args, kwargs):
+        full = (args, kwargs)
+        if not _trusted(jax.tree.structure(full)):
+            return None, None, None, None
+        dyn, static = eqx.partition(full, eqx.is_array)
+        dleaves, dtree = jax.tree.flatten(dyn)
+        if any(isinstance(x, jax.core.Tracer) for x in dleaves):
+            return None, None, None, None
+        sleaves, stree = jax.tree.flatten(static)
+        if not all(isinstance(x, _PLAIN) for x in sleaves):
+            return None, None, None, None
+        avals = tuple(_aval(x) for x in dleaves)
+        try:
+            memo = (
+                store.salt,
+                dtree,
+                stree,
+                tuple(sleaves),
+                avals,
+                os.environ.get("XLA_FLAGS", ""),
+            )
+            key = self.keys.get(memo)
+        except TypeError:  # an unhashable static value
+            memo = key = None
+        if key is None:
+            key = self._digest(store, dtree, stree, sleaves, avals)
+            if memo is not None:
+                self.keys[memo] = key
+        return key, dleaves, static, dtree
+
+    def _digest(self, store, dtree, stree, sleaves, avals):
+        text = "\n".join(
+            [
+                self.name,
+                store.salt,
+                jax.__version__,
+                str(jax.config.jax_enable_x64),
+                os.environ.get("XLA_FLAGS", ""),
+                str(jax.default_backend()),
+                str(dtree),
+                str(stree),
+                repr(sleaves),
+                repr(avals),
+            ]
+        )
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def _load(self, store, key):
+        try:
+            blob = store.load(key)
+            if blob is None:
+                return None
+            ser, trees, skeleton = pickle.loads(blob)
+            if ser == _UNEXPORTABLE:
+                program = _UNEXPORTABLE
+            else:
+                from jax.experimental import serialize_executable
+
+                program = (
+                    serialize_executable.deserialize_and_load(ser, *trees),
+                    *jax.tree.flatten(skeleton),
+                )
+        except Exception:  # an unreadable program is rebuilt (and replaced)
+            STATS["failed"] += 1
+            return None
+        self.programs[key] = program
+        STATS["loaded"] += 1
+        return program
+
+    def _export(self, store, key, dyn, static, dtree):
+        fn = self.fn
+        box = {}
+
+        def flat(*leaves):
+            args, kwargs = eqx.combine(jax.tree.unflatten(dtree, leaves), static)
+            out = fn(*args, **kwargs)
+            oleaves, otree = jax.tree.flatten(out)
+            arrays, marks = [], []
+            for x in oleaves:
+                if eqx.is_array(x):
+                    marks.append(_Slot(len(arrays)))
+                    arrays.append(x)
+                else:
+                    marks.append(x)
+            box["skeleton"] = (otree, marks)
+            return arrays
+
+        flat.__name__, flat.__qualname__ = fn.__name__, fn.__qualname__  # for JAX's logs
+
+        try:
+            from jax.experimental import serialize_executable
+
+            compiled = (
+                jax.jit(flat)
+                .lower(*[jax.ShapeDtypeStruct(x.shape, x.dtype) for x in dyn])
+                .compile()
+            )
+            otree, marks = box["skeleton"]
+            if not _trusted(otree):
+                raise ValueError("an output's pytree node comes from outside jaxrod")
+            if "lapack" in compiled.as_text():  # LAPACK is set up only when a program is lowered
+                raise ValueError("a LAPACK call")
+            skeleton = jax.tree.unflatten(otree, marks)
+            ser, in_tree, out_tree = serialize_executable.serialize(compiled)
+            blob = pickle.dumps((ser, (in_tree, out_tree), skeleton))
+            program = (compiled, *jax.tree.flatten(skeleton))
+        except Exception:
+            # Not storable: a host callback (diffrax's checks of `SaveAt(ts)` are
+            # `equinox.error_if`s), a LAPACK call, or not serialisable. Remembered, in the store
+            # too, so that no later call or process traces it twice; it runs as `filter_jit`.
+            STATS["unexportable"] += 1
+            program, blob = _UNEXPORTABLE, pickle.dumps((_UNEXPORTABLE, None, None))
+        else:
+            STATS["exported"] += 1
+        self.programs[key] = program
+        try:
+            store.save(key, blob)
+        except OSError:
+            pass
+        return program
+
+
+def stored_jit(fn: Callable) -> Callable:
+    """`equinox.filter_jit(fn)`, whose program is kept in the installed store (if any)."""
+    return _Stored(fn)
