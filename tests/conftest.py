@@ -13,32 +13,10 @@ if _OPT != "default" and "xla_backend_optimization_level" not in os.environ.get(
         os.environ.get("XLA_FLAGS", "") + f" --xla_backend_optimization_level={int(_OPT)}"
     ).strip()
 
-import atexit  # noqa: E402
-import shutil  # noqa: E402
-import tempfile  # noqa: E402
-
 import jax  # noqa: E402
 
-# the command line's persistent compilation cache (the user's cache directory) stays out of the
-# tests
+# the command line's persistent compilation cache stays out of the tests
 os.environ.setdefault("JAXROD_CACHE_DIR", "off")
-
-# One persistent compilation cache per test run, empty at its start and removed at its end, shared
-# by the xdist workers (they inherit the variable from the controller, which creates the folder):
-# the suite is mostly compilation, and the same programs are compiled again in other modules
-# (every module ends with `jax.clear_caches()`) and in the other worker. A program is still
-# traced and lowered each time; only XLA's compilation of an identical module is skipped.
-# JAXROD_TEST_CACHE_DIR=off compiles everything afresh; a folder given there is used as it is.
-_CACHE = os.environ.get("JAXROD_TEST_CACHE_DIR")
-if _CACHE is None:
-    _CACHE = tempfile.mkdtemp(prefix="jaxrod-test-xla-")
-    os.environ["JAXROD_TEST_CACHE_DIR"] = _CACHE
-    atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)
-if _CACHE != "off":
-    jax.config.update("jax_compilation_cache_dir", _CACHE)
-    # programs that take a while to compile (most of the suite's compile time is in them); the
-    # many small ones are cheaper to compile than to write and read back
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.3)
 
 # float64 for accuracy: enabled here, at the application edge, never inside the library.
 jax.config.update("jax_enable_x64", True)
