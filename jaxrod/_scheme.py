@@ -148,11 +148,13 @@ def quadrature_check(sp: Spatial, t, theta_max_per_frame=None):
     it (else it is looked for at `sp.probe`); it picks the frame of largest $|\theta|$.
 
     Returns:
-        `(quad_error, check frame indices)`; `(0, None)` without a quadrature.
+        `(quad_error, check frame indices, directions)`: the directions are the quadrature's
+        reduced (cos, sin) at the check frames, `(F, O, 2)`, what `Direct` gives there;
+        `(0, None, None)` without a quadrature.
     """
     dtype = sp.omega_modes.dtype
     if sp.nodes is None:
-        return jnp.zeros((), dtype), None
+        return jnp.zeros((), dtype), None, None
     trig = _drive.phases(t, sp.omega_modes)
     th_max = theta_max_per_frame
     if th_max is None:
@@ -162,7 +164,8 @@ def quadrature_check(sp: Spatial, t, theta_max_per_frame=None):
     th_k = None
     if sp.check_nodes is not None:
         th_k = sp.theta0 + _drive.theta_series(trig[f], sp.check_nodes)
-    return sp.layout.error(th_g, th_k), f
+    err, dirs = sp.layout.error(th_g, th_k, directions=True)
+    return err, f, dirs
 
 
 def frames(sp: Spatial, t, *, outputs, time, check=None) -> Evaluation:
@@ -179,9 +182,9 @@ def frames(sp: Spatial, t, *, outputs, time, check=None) -> Evaluation:
         dirs, th_max, time_err = time.directions(t, sp)
         r_all = sp.base[None, None, :] + dirs  # (T, O, 2): outputs first, r(L) last
         r_out, tip = r_all[:, : sp.n_out], r_all[:, -1]
-        quad_err, f = quadrature_check(sp, t, th_max) if check is None else check
+        quad_err, f, direct = quadrature_check(sp, t, th_max) if check is None else check
         if hasattr(time, "check"):  # the direct evaluation at the checked frames
-            time_err = jnp.maximum(time_err, time.check(t[f], sp, dirs[f]))
+            time_err = jnp.maximum(time_err, time.check(t[f], sp, dirs[f], direct))
     theta = kappa = None
     if "theta" in outputs:
         theta = sp.theta0 + _drive.theta_series(trig, sp.theta_out)

@@ -298,7 +298,7 @@ def _refine(scene, scheme, s, t, outputs, amplitude):
     """
     refinements = 0
     while True:
-        sp, (err_arr, f, finite) = _spatial_checked(scene, scheme, s, t, outputs, amplitude)
+        sp, (err_arr, f, direct, finite) = _spatial_checked(scene, scheme, s, t, outputs, amplitude)
         if sp.nodes is None:
             return scheme, sp, None, refinements
         tol = getattr(scheme.quadrature, "tol", None)
@@ -308,14 +308,14 @@ def _refine(scene, scheme, s, t, outputs, amplitude):
         err = float(np.asarray(err_arr))
         L = float(np.asarray(scene.rod.length))
         limit = default_quad_tol(t.dtype, L) if tol is None else tol
-        following = scheme.refined() if refinements < MAX_REFINEMENTS else None
         if (
             err <= limit
             or not (bool(np.asarray(finite)) and bool(np.asarray(sp.ode_ok)))
             or float(np.asarray(sp.max_abs_theta)) > REFINABLE_THETA
-            or following is None
+            or refinements >= MAX_REFINEMENTS
+            or (following := scheme.refined()) is None
         ):
-            return scheme, sp, (err_arr, f), refinements
+            return scheme, sp, (err_arr, f, direct), refinements
         scheme, refinements = following, refinements + 1
 
 
@@ -325,11 +325,11 @@ def _spatial_checked(scene, scheme, s, t, outputs, amplitude):
     `_frames` applies), the check frames, and whether the coefficients are finite."""
     sp = scheme.spatial(scene, s, outputs=outputs, amplitude=amplitude)
     if sp.nodes is None:
-        return sp, (None, None, None)
-    err, f = quadrature_check(sp, t)
+        return sp, (None, None, None, None)
+    err, f, direct = quadrature_check(sp, t)
     finite = jnp.isfinite(sp.max_abs_theta) & jnp.isfinite(sp.max_abs_kappa) & jnp.isfinite(err)
     L = scene.rod.length.astype(t.dtype)
-    return sp, (_with_floor(err, sp.max_abs_theta, L, t.dtype), f, finite)
+    return sp, (_with_floor(err, sp.max_abs_theta, L, t.dtype), f, direct, finite)
 
 
 def _with_floor(quad_err, env_t, L, dtype):

@@ -142,6 +142,57 @@ def samples_needed(spatial, eps: float = 1e-17) -> int | None:
     return 2 * band + 2
 
 
+#: The largest sample count whose harmonics the Bessel series gives (Miller's recurrence, started
+#: `_MILLER_EXTRA` orders higher, stays far from overflow for any amplitude >= 2).
+BESSEL_MAX_SAMPLES = 192
+_MILLER_EXTRA = 30
+#: Below this amplitude the Bessel values come from their power series, above from the recurrence.
+_SERIES_BELOW = 2.0
+_SERIES_TERMS = 14
+
+
+def bessel_j(amplitude, orders: int):
+    r"""$J_n(A)$ for $n = 0, \dots,$ `orders` $- 1$, elementwise in `amplitude` $\ge 0$:
+    `amplitude.shape + (orders,)`. Multiplications only (no transcendental function).
+
+    $A < 2$: the power series $J_n(A) = \sum_k (-1)^k (A/2)^{2k+n} / (k!\,(n+k)!)$, 14 terms
+    (the first omitted one is below $10^{-24}$ of the sum). $A \ge 2$: Miller's backward
+    recurrence $J_{n-1} = (2n/A) J_n - J_{n+1}$ from order `orders + 30`, normalised by
+    $J_0 + 2\sum_k J_{2k} = 1$ (the backward recurrence is stable for $n > A$, where the forward
+    one is not).
+    """
+    a = jnp.asarray(amplitude)
+    dtype = a.dtype
+    big = a >= _SERIES_BELOW
+    # power series, for the small amplitudes
+    half = jnp.where(big, 0.0, a) / 2
+    x = half * half
+    n = jnp.arange(orders, dtype=dtype).reshape((1,) * a.ndim + (orders,))
+    lead = [jnp.ones_like(a)]
+    for k in range(1, orders):
+        lead.append(lead[-1] * half / k)  # (A/2)^n / n!
+    lead = jnp.stack(lead, axis=-1)
+    acc = jnp.ones_like(lead)
+    for k in range(_SERIES_TERMS, 0, -1):  # Horner: 1 - x/(1(n+1)) (1 - x/(2(n+2)) (...))
+        acc = 1.0 - x[..., None] / (k * (n + k)) * acc
+    series = lead * acc
+    # Miller's recurrence, for the large ones
+    inv = 2.0 / jnp.where(big, a, _SERIES_BELOW)
+    top = orders + _MILLER_EXTRA
+    upper, cur = jnp.zeros_like(a), jnp.full_like(a, 1e-30)
+    values = [None] * orders
+    even = jnp.zeros_like(a)
+    for m in range(top, 0, -1):  # cur = j_m; compute j_{m-1}
+        if m < orders:
+            values[m] = cur
+        if m % 2 == 0:
+            even = even + cur
+        upper, cur = cur, m * inv * cur - upper
+    values[0] = cur
+    miller = jnp.stack(values, axis=-1) / (cur + 2.0 * even)[..., None]
+    return jnp.where(big[..., None], miller, series)
+
+
 class Spectral(AbstractTimeEvaluation):
     r"""Sample one period, transform, evaluate any frames by one real matrix product.
 
@@ -151,12 +202,24 @@ class Spectral(AbstractTimeEvaluation):
     size of the two highest retained harmonics (the aliased ones, which fall off
     super-exponentially, are smaller).
 
+    For one mode, $\theta = \theta_0 + A\cos(\tau - \phi)$ at each node, and the harmonics
+    of $e^{i\theta}$ are known in closed form (Jacobi–Anger):
+    $e^{i\theta_0} i^n J_n(A) e^{-in\phi}$, so those of $\cos\theta$ and $\sin\theta$ are
+    $J_n(A)\,e^{-in\phi}\cos(\theta_0 + n\pi/2)$ and $\ldots\sin(\theta_0 + n\pi/2)$, with
+    $e^{-i\phi} = (a_1 - i a_2)/A$: no $\cos/\sin$ per node and sample, no transform, and no
+    aliasing. `series=None` (default) uses them for one mode and up to `BESSEL_MAX_SAMPLES`
+    samples, else samples and a real FFT; `True`/`False` forces the choice (`True` needs one
+    mode).
+
     Args:
         samples: $M$, the samples per period (static). `None`: chosen from the modes' amplitudes
-            (concrete inputs only; under a transformation, pass it).
+            (concrete inputs only; under a transformation, pass it). The harmonics kept are
+            $0..M/2$ either way.
+        series: the Bessel series (`True`), sampling (`False`), or the choice above (`None`).
     """
 
     samples: int | None = eqx.field(static=True, default=None)
+    series: bool | None = eqx.field(static=True, default=None)
 
     name: ClassVar[str] = "spectral"
 
@@ -176,7 +239,35 @@ class Spectral(AbstractTimeEvaluation):
                 f"of a common base, at most {MAX_HARMONIC}) and finite amplitudes; got "
                 f"m = {spatial.m}. Use jaxrod.Direct() or jaxrod.Auto()."
             )
-        return Spectral(_size_class(m))
+        return Spectral(_size_class(m), self.series)
+
+    def _uses_series(self, n) -> bool:
+        if self.series is None:
+            return len(n) == 1 and int(self.samples) <= BESSEL_MAX_SAMPLES
+        if self.series and len(n) != 1:
+            raise ValueError(f"`Spectral(series=True)` needs a single mode, got {len(n)} modes.")
+        return bool(self.series)
+
+    def _series_coefficients(self, spatial, K):
+        """`(fc, fs)`: the harmonics 0..K-1 of the reduced cos θ and sin θ, `(K, O)` complex."""
+        dtype = spatial.omega_modes.dtype
+        a, b = spatial.nodes[:, 0, 0], spatial.nodes[:, 0, 1]  # (G,)
+        amp = jnp.sqrt(a * a + b * b)
+        pos = amp > 0
+        safe = jnp.where(pos, amp, 1.0)
+        ur, ui = jnp.where(pos, a / safe, 1.0), jnp.where(pos, -b / safe, 0.0)  # e^{-i phi}
+        pr, pi = [jnp.ones_like(a)], [jnp.zeros_like(a)]
+        for _ in range(1, K):  # u^n
+            pr_, pi_ = pr[-1], pi[-1]
+            pr.append(pr_ * ur - pi_ * ui)
+            pi.append(pr_ * ui + pi_ * ur)
+        jn = bessel_j(amp, K)  # (G, K)
+        reduce = spatial.layout.reduce
+        re = reduce(jnp.moveaxis(jn * jnp.stack(pr, axis=-1), -1, 0))  # (K, O)
+        im = reduce(jnp.moveaxis(jn * jnp.stack(pi, axis=-1), -1, 0))
+        shift = spatial.theta0 + (np.pi / 2) * jnp.arange(K, dtype=dtype)
+        c, s = jnp.cos(shift)[:, None], jnp.sin(shift)[:, None]
+        return (re * c) + 1j * (im * c), (re * s) + 1j * (im * s)
 
     def directions(self, t, spatial):
         h = harmonics(spatial.m)
@@ -189,19 +280,22 @@ class Spectral(AbstractTimeEvaluation):
         m0, n = h
         M = int(self.samples)
         dtype = spatial.omega_modes.dtype
-        # one period of the base frequency, sampled exactly: omega_k tau_j = 2 pi n_k j / M
-        ph = 2 * np.pi * np.outer(np.arange(M), np.asarray(n, float)) / M  # (M, k)
-        trig = jnp.asarray(np.stack([np.cos(ph), np.sin(ph)], axis=-1), dtype)  # (M, k, 2)
-        th = spatial.theta0 + theta_series(trig, spatial.nodes)  # (M, G)
-        reduce = spatial.layout.reduce
-        rc, rs = reduce(jnp.cos(th)), reduce(jnp.sin(th))  # (M, O) each
-        fc, fs = jnp.fft.rfft(rc, axis=0) / M, jnp.fft.rfft(rs, axis=0) / M  # (K, O)
-        K = fc.shape[0]
-        # real form: x(t) = sum_n w_n (Re F_n cos(n w0 t) - Im F_n sin(n w0 t)), w = 1, 2, ..., 2, 1
+        K = M // 2 + 1
         w = np.full(K, 2.0)
         w[0] = 1.0
-        if M % 2 == 0:
-            w[-1] = 1.0
+        if self._uses_series(n):
+            fc, fs = self._series_coefficients(spatial, K)  # exact harmonics 0..M/2: no aliasing
+        else:
+            # one period of the base frequency, sampled exactly: omega_k tau_j = 2 pi n_k j / M
+            ph = 2 * np.pi * np.outer(np.arange(M), np.asarray(n, float)) / M  # (M, k)
+            trig = jnp.asarray(np.stack([np.cos(ph), np.sin(ph)], axis=-1), dtype)  # (M, k, 2)
+            th = spatial.theta0 + theta_series(trig, spatial.nodes)  # (M, G)
+            reduce = spatial.layout.reduce
+            rc, rs = reduce(jnp.cos(th)), reduce(jnp.sin(th))  # (M, O) each
+            fc, fs = jnp.fft.rfft(rc, axis=0) / M, jnp.fft.rfft(rs, axis=0) / M  # (K, O)
+            if M % 2 == 0:  # the Nyquist bin holds the harmonic M/2 and its alias -M/2
+                w[-1] = 1.0
+        # real form: x(t) = sum_n w_n (Re F_n cos(n w0 t) - Im F_n sin(n w0 t)), w = 1, 2, ..., 2
         wj = jnp.asarray(w, dtype)[:, None]
         coef = jnp.concatenate(
             [
@@ -221,9 +315,11 @@ class Spectral(AbstractTimeEvaluation):
         del m0
         return dirs, None, tail
 
-    def check(self, t_check, spatial, dirs_check):
-        """The direct evaluation at frames `t_check` against the spectral one `dirs_check`."""
-        direct, _, _ = Direct().directions(t_check, spatial)
+    def check(self, t_check, spatial, dirs_check, direct=None):
+        """The direct evaluation at frames `t_check` (`direct`, when the quadrature check has
+        computed it already) against the spectral one `dirs_check`."""
+        if direct is None:
+            direct, _, _ = Direct().directions(t_check, spatial)
         d = direct - dirs_check
         return jnp.max(jnp.sqrt(jnp.sum(d**2, axis=-1)))
 

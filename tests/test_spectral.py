@@ -88,12 +88,50 @@ def test_spectral_against_the_reference(scheme):
     assert np.max(np.abs(np.asarray(got.r) - want.r)) <= 1e-10 * L
 
 
-def test_too_few_samples_are_flagged():
-    """Forced to 8 samples on |theta| of several radians, the aliasing is visible in the error
-    estimate and the result is not valid (never valid and wrong)."""
+@pytest.mark.parametrize("case", ["small", "large"])
+@pytest.mark.parametrize("scheme", ["continuous", "prefix"])
+def test_bessel_series_and_sampling_agree(scheme, case):
+    """One mode: the harmonics from the Bessel series (Jacobi-Anger, the default) and from
+    sampling + FFT are both the direct evaluation up to rounding, at irregular times."""
+    scene = _scene(*CASES[case])
+    direct = jaxrod.simulate(scene, _with_time(scheme, jaxrod.Direct()), s=S, t=T)
+    for series in (True, False):
+        got = jaxrod.simulate(scene, _with_time(scheme, jaxrod.Spectral(series=series)), s=S, t=T)
+        assert bool(got.validity.ok) and float(got.validity.time_error) <= 1e-12 * L
+        assert np.max(np.abs(np.asarray(got.r) - np.asarray(direct.r))) <= 1e-12 * L
+    with pytest.raises(ValueError, match="single mode"):
+        jaxrod.simulate(
+            _scene(0.3, (1.0, 2.0)), _with_time(scheme, jaxrod.Spectral(series=True)), s=S, t=T
+        )
+
+
+def test_bessel_values():
+    """`bessel_j` against scipy's J_n: both branches (series below A = 2, Miller's recurrence
+    above), A = 0 and tiny A, orders up to 97 (what 192 samples keep). Tolerance: the values are
+    at most 1 and come from at most 127 recurrence steps, so a few hundred ulps of 1."""
+    import jax.numpy as jnp
+    import scipy.special as sps
+
+    from jaxrod._time import bessel_j
+
+    a = np.array([0.0, 1e-300, 1e-12, 1e-3, 0.5, 1.0, 1.999, 2.0, 2.001, 3.7, 10.0, 31.0, 60.0])
+    got = np.asarray(bessel_j(jnp.asarray(a), 97))
+    want = sps.jv(np.arange(97)[None, :], a[:, None])
+    assert np.max(np.abs(got - want)) <= 256 * np.finfo(float).eps
+
+
+@pytest.mark.parametrize("series", [None, False])
+def test_too_few_samples_are_flagged(series):
+    """Forced to 8 samples on |theta| of several radians, the truncation (Bessel series) or the
+    aliasing (sampling) is visible in the error estimate and the result is not valid (never valid
+    and wrong)."""
     scene = _scene(*CASES["large"])
     res = jaxrod.simulate(
-        scene, _with_time("continuous", jaxrod.Spectral(8)), s=S, t=T, throw=False
+        scene,
+        _with_time("continuous", jaxrod.Spectral(8, series=series)),
+        s=S,
+        t=T,
+        throw=False,
     )
     direct = jaxrod.simulate(scene, _with_time("continuous", jaxrod.Direct()), s=S, t=T)
     true_error = np.max(np.abs(np.asarray(res.r) - np.asarray(direct.r)))
