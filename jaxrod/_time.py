@@ -208,8 +208,8 @@ class Spectral(AbstractTimeEvaluation):
     $J_n(A)\,e^{-in\phi}\cos(\theta_0 + n\pi/2)$ and $\ldots\sin(\theta_0 + n\pi/2)$, with
     $e^{-i\phi} = (a_1 - i a_2)/A$: no $\cos/\sin$ per node and sample, no transform, and no
     aliasing. `series=None` (default) uses them for one mode and up to `BESSEL_MAX_SAMPLES`
-    samples, else samples and a real FFT; `True`/`False` forces the choice (`True` needs one
-    mode).
+    samples with concrete inputs, else (several modes, or under `jit`/`grad`/`vmap`) samples and a
+    real FFT; `True`/`False` forces the choice (`True` needs one mode).
 
     Args:
         samples: $M$, the samples per period (static). `None`: chosen from the modes' amplitudes
@@ -230,20 +230,28 @@ class Spectral(AbstractTimeEvaluation):
             raise ValueError(f"`samples` must be an integer >= 4 or None, got {self.samples!r}.")
 
     def resolved(self, spatial, t_count):
-        if self.samples is not None:
-            return self
-        m = samples_needed(spatial)
+        m = self.samples
         if m is None:
-            raise ValueError(
-                "the spectral time evaluation needs a periodic drive (every m an integer multiple "
-                f"of a common base, at most {MAX_HARMONIC}) and finite amplitudes; got "
-                f"m = {spatial.m}. Use jaxrod.Direct() or jaxrod.Auto()."
-            )
-        return Spectral(_size_class(m), self.series)
+            m = samples_needed(spatial)
+            if m is None:
+                raise ValueError(
+                    "the spectral time evaluation needs a periodic drive (every m an integer "
+                    f"multiple of a common base, at most {MAX_HARMONIC}) and finite amplitudes; "
+                    f"got m = {spatial.m}. Use jaxrod.Direct() or jaxrod.Auto()."
+                )
+            m = _size_class(m)
+        series = self.series
+        if series is None:
+            h = harmonics(spatial.m)
+            series = h is not None and len(h[1]) == 1 and m <= BESSEL_MAX_SAMPLES
+        return Spectral(m, series)
+
+    def traced(self, spatial, t_count):
+        # Under a transformation (grad, vmap, jit) sampling: the series' recurrences, unrolled,
+        # make a long backward pass (measured: the prefix gradient 12.5x its forward pass)
+        return self if self.series is not None else Spectral(self.samples, False)
 
     def _uses_series(self, n) -> bool:
-        if self.series is None:
-            return len(n) == 1 and int(self.samples) <= BESSEL_MAX_SAMPLES
         if self.series and len(n) != 1:
             raise ValueError(f"`Spectral(series=True)` needs a single mode, got {len(n)} modes.")
         return bool(self.series)
@@ -340,7 +348,7 @@ class Auto(AbstractTimeEvaluation):
 
     def traced(self, spatial, t_count):
         if harmonics(spatial.m) is not None and t_count >= 4 * TRACED_SAMPLES:
-            return Spectral(TRACED_SAMPLES)
+            return Spectral(TRACED_SAMPLES, False)
         return Direct()
 
     def resolved(self, spatial, t_count):
@@ -350,7 +358,7 @@ class Auto(AbstractTimeEvaluation):
         m = _size_class(m)
         if m is None or 2 * m > t_count:
             return Direct()
-        return Spectral(m)
+        return Spectral(m).resolved(spatial, t_count)
 
     def directions(self, t, spatial):
         return Direct().directions(t, spatial)
