@@ -1,4 +1,4 @@
-"""Stored programs: jitted functions whose exported form (`jax.export`) an application may keep.
+"""Stored programs: jitted functions whose compiled executables an application may keep.
 
 A first call of a jitted function in a fresh process traces and lowers it before XLA compiles it
 (or finds it in JAX's persistent compilation cache). For a short command-line run that is most of
@@ -6,13 +6,15 @@ its time. `stored_jit` is `equinox.filter_jit`, except when an application has i
 store (`install_store`, done by `jaxrod.io.configure_application` for the command line): then a call
 with concrete arguments looks its program up by a key of everything it depends on (the function,
 the static arguments, the array shapes and dtypes, the versions of jaxrod's source and of its
-libraries, the float64 flag, `XLA_FLAGS`), runs the stored program when there is one, and exports
-and stores it otherwise. The store itself (files) lives outside the numerical core.
+libraries, the float64 flag, `XLA_FLAGS`), runs the stored executable when there is one
+(`jax.experimental.serialize_executable`), and compiles and stores it otherwise. The store itself
+(files) lives outside the numerical core. (`jax.export` was tried first: a deserialised export is
+lowered again, and its call sets up LAPACK by importing scipy.linalg, so it saved nothing.)
 
 A call is never stored -- it runs as `filter_jit` -- when its arguments are traced (under `jit`,
 `grad`, `vmap`), when a static argument is not plain data (a function, an object whose `repr` is
 its address), or when a pytree node's class comes from outside jaxrod and its libraries (its code
-could change without the key noticing). A function that cannot be exported (one with a host
+could change without the key noticing). A function that cannot be stored (one with a host
 callback: the continuous scheme's diffrax solve checks its `SaveAt(ts)` with `equinox.error_if`) is
 remembered as such and runs as `filter_jit`. A stored program that cannot be read is replaced.
 """
@@ -46,10 +48,11 @@ class ProgramStore(Protocol):
 
 
 _STORE: ProgramStore | None = None
-#: Counters, for tests: programs loaded and exported, functions found not exportable, calls run
+#: Counters, for tests: programs loaded and compiled for the store, functions found not storable,
+#: calls run
 #: without the store, stored programs that could not be read.
 STATS = {"loaded": 0, "exported": 0, "unexportable": 0, "unstored": 0, "failed": 0}
-#: What the store holds for a function that cannot be exported.
+#: What the store holds for a function that cannot be stored.
 _UNEXPORTABLE = "unexportable"
 
 
@@ -93,7 +96,8 @@ def _aval(x):
 
 
 class _Stored:
-    programs: dict = {}  # key -> (exported, skeleton), shared by all stored functions
+    # key -> (compiled, output leaves, output treedef) or _UNEXPORTABLE, shared by all functions
+    programs: dict = {}
 
     def __init__(self, fn):
         self.fn = fn
@@ -101,9 +105,6 @@ class _Stored:
         self.name = f"{fn.__module__}.{fn.__qualname__}"
         self.keys = {}  # the digest of each call signature seen (the digest is ~0.5 ms)
         functools.update_wrapper(self, fn)
-
-    def __get__(self, obj, objtype=None):  # as a method: bind like a function
-        return self if obj is None else functools.partial(self, obj)
 
     def __call__(self, *args, **kwargs):
         store = _STORE

@@ -146,27 +146,23 @@ def integrate_direction(theta, weights):
     )
 
 
-def kronrod_error(theta_gauss, theta_extra, width, nodes: int, gauss_cos_sin=None):
+def kronrod_error(gauss_cos_sin, theta_extra, width, nodes: int):
     r"""Per-panel $|Q_\text{Gauss} - Q_\text{Kronrod}|$ (Euclidean norm of the 2-vector).
 
     The Kronrod rule is much more accurate than the Gauss rule, so this is (asymptotically) the
     Gauss rule's own error, neither hidden nor grossly overstated.
 
     Args:
-        theta_gauss: `(..., nodes)` θ at the Gauss nodes of each panel.
+        gauss_cos_sin: `(cos θ, sin θ)` at the Gauss nodes of each panel, each `(..., nodes)`
+            (the caller also reduces them to the Gauss rule's directions).
         theta_extra: `(..., nodes + 1)` θ at the Kronrod nodes.
-        width: panel widths, broadcastable to `theta_gauss.shape[:-1]`.
-        gauss_cos_sin: `(cos θ, sin θ)` at the Gauss nodes, when the caller has them already.
+        width: panel widths, broadcastable to the panels' shape `(...)`.
     """
     _, wg = gauss_legendre_unit(nodes)
     _, wkg, wke = kronrod_unit(nodes)
-    dtype = theta_gauss.dtype
-    if gauss_cos_sin is None:
-        dg = integrate_direction(theta_gauss, jnp.asarray(wkg - wg, dtype))
-    else:
-        w = jnp.asarray(wkg - wg, dtype)
-        w = w[(None,) * (theta_gauss.ndim - 1)]
-        dg = jnp.stack([jnp.sum(w * v, axis=-1) for v in gauss_cos_sin], axis=-1)
+    dtype = theta_extra.dtype
+    w = jnp.asarray(wkg - wg, dtype)[(None,) * (theta_extra.ndim - 1)]
+    dg = jnp.stack([jnp.sum(w * v, axis=-1) for v in gauss_cos_sin], axis=-1)
     d = dg + integrate_direction(theta_extra, jnp.asarray(wke, dtype))
     return width * jnp.sqrt(jnp.sum(d**2, axis=-1))
 
@@ -267,30 +263,27 @@ class PanelLayout(eqx.Module):
         out = jnp.sum(jnp.sum(w * v, axis=-1), axis=-1)
         return jnp.cumsum(out, axis=-1) if self.cumulative else out
 
-    def error(self, theta_gauss, theta_kronrod, *, directions: bool = False):
-        r"""The Gauss–Kronrod estimate of the error of every output, max over the frames given.
+    def error(self, theta_gauss, theta_kronrod):
+        r"""The Gauss–Kronrod estimate of the error of every output, max over the frames given,
+        and the Gauss rule's reduced directions at these frames, `(F, O, 2)` (what `Direct`
+        computes there), from the same $\cos/\sin$.
 
         Args:
             theta_gauss: `(F, G)` $\theta$ at the Gauss nodes; theta_kronrod: `(F, O*p*(k+1))`.
-            directions: also return the Gauss rule's reduced directions at these frames,
-                `(F, O, 2)` (what `Direct` computes there), from the same $\cos/\sin$.
         """
         o, p, k = self.weights.shape
         f = theta_gauss.shape[0]
         cos_sin = (jnp.cos(theta_gauss), jnp.sin(theta_gauss))
         err = kronrod_error(
-            theta_gauss.reshape(f, o, p, k),
+            tuple(v.reshape(f, o, p, k) for v in cos_sin),
             theta_kronrod.reshape(f, o, p, k + 1),
             self.width[None],
             self.nodes,
-            tuple(v.reshape(f, o, p, k) for v in cos_sin),
         )  # (F, O, p)
         per_output = jnp.sum(err, axis=-1)
         if self.cumulative:
             per_output = jnp.cumsum(per_output, axis=-1)
-        if directions:
-            return jnp.max(per_output), jnp.stack([self.reduce(v) for v in cos_sin], axis=-1)
-        return jnp.max(per_output)
+        return jnp.max(per_output), jnp.stack([self.reduce(v) for v in cos_sin], axis=-1)
 
 
 class GridLayout(eqx.Module):
@@ -305,10 +298,10 @@ class GridLayout(eqx.Module):
     def reduce(self, v):
         return jnp.cumsum(grid_apply(v, self.w_hi, self.order), axis=-1)
 
-    def error(self, theta_grid, theta_check=None, *, directions: bool = False):
+    def error(self, theta_grid, theta_check=None):
         """max over frames of the summed |order - low| interval differences (an error bound of the
-        running integral at the tip); with `directions`, also the reduced directions at these
-        frames, `(F, N + 1, 2)`, from the same cos/sin."""
+        running integral at the tip), and the reduced directions at these frames,
+        `(F, N + 1, 2)`, from the same cos/sin."""
         cos_sin = (jnp.cos(theta_grid), jnp.sin(theta_grid))
         hi = [grid_apply(x, self.w_hi, self.order) for x in cos_sin]
         diff = [h - grid_apply(x, self.w_lo, self.low) for h, x in zip(hi, cos_sin, strict=True)]
@@ -316,6 +309,4 @@ class GridLayout(eqx.Module):
         pos = q > 0
         norm = jnp.where(pos, jnp.sqrt(jnp.where(pos, q, 1.0)), 0.0)
         err = jnp.max(jnp.sum(norm, axis=1))
-        if directions:
-            return err, jnp.stack([jnp.cumsum(h, axis=-1) for h in hi], axis=-1)
-        return err
+        return err, jnp.stack([jnp.cumsum(h, axis=-1) for h in hi], axis=-1)

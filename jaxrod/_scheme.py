@@ -164,7 +164,7 @@ def quadrature_check(sp: Spatial, t, theta_max_per_frame=None):
     th_k = None
     if sp.check_nodes is not None:
         th_k = sp.theta0 + _drive.theta_series(trig[f], sp.check_nodes)
-    err, dirs = sp.layout.error(th_g, th_k, directions=True)
+    err, dirs = sp.layout.error(th_g, th_k)
     return err, f, dirs
 
 

@@ -13,6 +13,8 @@ import tempfile
 import warnings
 from pathlib import Path
 
+from ._files import atomic_write_bytes
+
 __all__ = ["cache_directory", "configure_application"]
 
 #: Environment variable naming the compilation cache directory (`off` or empty: no cache).
@@ -44,8 +46,8 @@ def _writable(folder: Path) -> bool:
 def configure_application(*, x64: bool = True, cache: bool = True, programs: bool = True) -> str:
     """Enable float64 and (when possible) the persistent compilation cache.
 
-    With `programs`, jaxrod's own jitted stages are also kept there in exported form
-    (`jax.export`, in `<cache>/programs`), so that a later run of the same command neither traces
+    With `programs`, jaxrod's own jitted stages are also kept there as compiled executables
+    (in `<cache>/programs`), so that a later run of the same command neither traces
     nor lowers them (`jaxrod._programs`); a program is keyed on jaxrod's source, the library
     versions, the argument shapes and the static options, and is used only by the same code.
 
@@ -130,16 +132,5 @@ class ProgramFiles:
             return None
 
     def save(self, key: str, blob: bytes) -> None:
-        if not self.writable:
-            return
-        self.folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=".tmp-")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(blob)
-            os.replace(tmp, self.folder / f"{key}.jaxprog")
-        except OSError:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
+        if self.writable:
+            atomic_write_bytes(self.folder / f"{key}.jaxprog", blob)
