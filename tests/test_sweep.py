@@ -228,3 +228,40 @@ def test_two_processes_on_localhost_write_the_store_of_one(scene_path, tmp_path)
             np.testing.assert_allclose(two[k], one[k], rtol=tol, atol=1e-14, err_msg=k)
         else:
             assert np.array_equal(two[k], one[k]), k
+
+
+@pytest.mark.parametrize(
+    "axes, alone",
+    [
+        (("drive.P=1.0,1.3",), False),  # resolved at the first panels: the batch probe decides
+        (("drive.modes[0].gamma[2]=-2,4",), True),  # needs refinement: each probe alone
+    ],
+)
+def test_the_rule_is_the_most_panels_any_probe_needs(scene_path, monkeypatch, axes, alone):
+    """The sweep's panels are the most that `simulate`'s automatic refinement chooses for any probe
+    cell or its comparison, whether the sweep's own batch settles it (every probe resolved at the
+    first panels) or each probe is refined alone."""
+    from jaxrod.io import _sweep_runner
+    from jaxrod.io._sweep_scenes import CellBuilder
+
+    spec = read_scene(scene_path)
+    plan = SweepPlan(tuple(parse_axis(a) for a in axes), chunk=4)
+    builder = CellBuilder(spec, plan, None, None)
+    t = np.linspace(0.0, 2.0, 6)
+    calls = []
+    single = _sweep_runner._single_probes
+    monkeypatch.setattr(_sweep_runner, "_single_probes", lambda *a: calls.append(1) or single(*a))
+    rule, panels, squarings = _sweep_runner.choose_rule(
+        builder, jaxrod.Prefix(), t, 20.0, False, 4, None
+    )
+    assert bool(calls) == alone
+    scheme = jaxrod.Prefix(squarings=squarings)
+    want = []
+    for cell in plan.probe_cells():
+        values = {k: v[0] for k, v in plan.values([cell]).items()}
+        sp = spec.replace_keys([f"{k}={float(v)!r}" for k, v in values.items()])
+        for scene in (sp.build(), sp.comparison().build()):
+            res = jaxrod.simulate(scene, scheme, t=t, outputs=("r", "tip"), throw=False)
+            want.append(int(res.validity.quad_panels))
+    assert panels == max(want) and rule.quadrature.panels == panels
+    assert (panels > 2) == alone

@@ -128,7 +128,9 @@ def run_sweep(
     if process == 0:
         resume = SweepStore.prepare(out, fingerprint, force=force)
         if not resume:
-            rule, panels, squarings = choose_rule(builder, scheme, t, kappa_limit)
+            rule, panels, squarings = choose_rule(
+                builder, scheme, t, kappa_limit, tips, int(np.prod(plan.block_shape)), devices
+            )
             coords = {"xy": (("xy",), np.array(["x", "y"]))}
             if tips:
                 coords["t"] = (("t",), t)

@@ -17,6 +17,7 @@ import numpy as np
 
 from .._batch import most_squarings, squarings_needed
 from .._chunked import ChunkedMap
+from .._stack import member
 from ._sweep_values import cell_function
 
 __all__ = ["Runner", "runner_for", "choose_rule", "refinable", "validities", "MAX_HOST_REFINEMENTS"]
@@ -85,48 +86,89 @@ def refinable(v) -> bool:
     )
 
 
-def choose_rule(builder, scheme, t, kappa_limit):
+def choose_rule(builder, scheme, t, kappa_limit, tips=False, chunk=None, devices=None):
     """(scheme with panels and squarings fixed, panels, squarings) from the probe cells and a pass
-    over every cell (prefix squarings)."""
+    over every cell (prefix squarings).
+
+    The probe cells are first run through the sweep's own compiled cell function (`runner_for`
+    with `tips`, `chunk` and `devices`, in one process) at the scheme's initial panels: when none
+    of them needs more, that is the rule, and the program the sweep runs is the one already
+    compiled. Otherwise (or with several processes) each probe is simulated alone with automatic
+    refinement, and the most panels any needed is the rule.
+    """
+    squarings = None
+    if scheme.name == "prefix" and scheme.solver is None and scheme.squarings is None:
+        squarings = _most_squarings(builder)
+        scheme = dataclasses.replace(scheme, squarings=squarings)
+    panels = None
+    if getattr(scheme.quadrature, "panels", 0) is None:
+        panels = _batch_probe(builder, scheme, t, kappa_limit, tips, chunk, devices)
+        if panels is None:
+            panels = _single_probes(builder, scheme, t, kappa_limit)
+        scheme = scheme.with_quadrature(panels=panels)
+    return scheme, panels, squarings
+
+
+def _most_squarings(builder):
+    """The most squarings of the exponential any cell (or its comparison) needs."""
+    plan = builder.plan
+    need = ChunkedMap(
+        lambda pair: tuple(squarings_needed(x) for x in pair if x is not None),
+        plan.chunk,
+        devices=jax.local_devices()[:1],
+    )
+    k = 0
+    for start in range(0, plan.n_cells, need.chunk_size):
+        cells = np.arange(start, min(plan.n_cells, start + need.chunk_size))
+        scenes, comps, _ = builder.scenes(cells)
+        for arr in need((scenes, comps)):
+            k = max(k, most_squarings(arr))
+    return k
+
+
+def _batch_probe(builder, scheme, t, kappa_limit, tips, chunk, devices):
+    """The scheme's initial panels if every probe cell (and comparison) is resolved there, or
+    needs no refinement (not finite, huge θ), run through the sweep's cell function; else None."""
+    from .._batch import default_s
+
+    if chunk is None or jax.process_count() > 1:
+        return None
+    ref = builder.reference
+    first = scheme.prepared(ref, default_s(ref), concrete=False).quadrature.panels
+    if first is None:
+        return None
+    runner = runner_for(scheme.with_quadrature(panels=first), t, kappa_limit, tips, chunk, devices)
+    probes = builder.plan.probe_cells()
+    size = runner.batch.chunk_size
+    for start in range(0, len(probes), size):
+        scenes, comps, errors = builder.scenes(probes[start : start + size])
+        res = runner.batch((scenes, comps))
+        for i, e in enumerate(errors):
+            if e is None and any(refinable(member(v, i)) for v in validities(res)):
+                return None
+    return int(first)
+
+
+def _single_probes(builder, scheme, t, kappa_limit):
+    """The most panels automatic refinement chooses for any probe cell or its comparison."""
     from .. import simulate
 
     plan = builder.plan
-    panels = None
-    q = scheme.quadrature
-    if getattr(q, "panels", 0) is None:
-        found = []
-        for c in plan.probe_cells():
-            values = {k: v[0] for k, v in plan.values([c]).items()}
-            if builder.cell_error(values):
-                continue
-            try:
-                sp = builder.cell_spec(values)
-            except ValueError:
-                continue
-            scenes = [sp.build()]
-            if builder.has_compare:
-                scenes.append(builder.compare_spec(sp).build())
-            for sc in scenes:
-                res = simulate(
-                    sc, scheme, t=t, outputs=("r", "tip"), throw=False, kappa_limit=kappa_limit
-                )
-                found.append(int(res.validity.quad_panels))
-        panels = max(found) if found else 2
-        scheme = scheme.with_quadrature(panels=panels)
-    squarings = None
-    if scheme.name == "prefix" and scheme.solver is None and scheme.squarings is None:
-        local = jax.local_devices()[:1]
-        need = ChunkedMap(
-            lambda pair: tuple(squarings_needed(x) for x in pair if x is not None),
-            plan.chunk,
-            devices=local,
-        )
-        k = 0
-        for start in range(0, plan.n_cells, need.chunk_size):
-            cells = np.arange(start, min(plan.n_cells, start + need.chunk_size))
-            scenes, comps, _ = builder.scenes(cells)
-            for arr in need((scenes, comps)):
-                k = max(k, most_squarings(arr))
-        squarings = k
-        scheme = dataclasses.replace(scheme, squarings=k)
-    return scheme, panels, squarings
+    found = []
+    for c in plan.probe_cells():
+        values = {k: v[0] for k, v in plan.values([c]).items()}
+        if builder.cell_error(values):
+            continue
+        try:
+            sp = builder.cell_spec(values)
+        except ValueError:
+            continue
+        scenes = [sp.build()]
+        if builder.has_compare:
+            scenes.append(builder.compare_spec(sp).build())
+        for sc in scenes:
+            res = simulate(
+                sc, scheme, t=t, outputs=("r", "tip"), throw=False, kappa_limit=kappa_limit
+            )
+            found.append(int(res.validity.quad_panels))
+    return max(found) if found else 2
