@@ -93,6 +93,7 @@ def frozen_operator(rod, omega, s_points):
 
 _TAYLOR_DEGREE = 12
 _MAX_SQUARINGS = 24
+_FIRST_SQUARINGS = 4
 
 
 def balanced_companion(c0, c2, c3, length):
@@ -141,7 +142,9 @@ def companion_expm(mu, a30, a32, a33, sigma, squarings=_MAX_SQUARINGS):
     Args:
         mu, a30, a32, a33: the balanced operator (`balanced_companion`), broadcastable.
         sigma: the positions, broadcastable with them.
-        squarings: the static number of (masked) squarings: at least the largest $k$.
+        squarings: the static number of (masked) squarings: at least the largest $k$. Those
+            past the largest $k$ of the batch are skipped at run time (what a traced call, whose
+            $k$ is not known when it is compiled, saves forward and backward).
 
     Returns:
         `e[i][j]`, arrays of the broadcast shape.
@@ -174,7 +177,20 @@ def companion_expm(mu, a30, a32, a33, sigma, squarings=_MAX_SQUARINGS):
 
     flat = jnp.stack([e[r][c] for r in range(4) for c in range(4)])
     if squarings:
-        flat = jax.lax.fori_loop(0, squarings, square, flat)
+        # Squarings past the most any entry needs are skipped (a scalar `cond`, forward and
+        # backward; under `vmap` the predicate is batched and both branches run, masked)
+        most = jnp.max(k)
+
+        def step(i, flat):
+            return jax.lax.cond(i < most, square, lambda i, flat: flat, i, flat)
+
+        # (the first few one by one; the rest, rarely needed, as one checkpointed `cond`, so
+        # that a gradient neither stores nor replays them when they are skipped)
+        first = min(squarings, _FIRST_SQUARINGS)
+        flat = jax.lax.fori_loop(0, first, step, flat)
+        if squarings > first:
+            rest = jax.checkpoint(lambda f: jax.lax.fori_loop(first, squarings, step, f))
+            flat = jax.lax.cond(most > first, rest, lambda f: f, flat)
     too_big = norm > 0.25 * 2.0**squarings
     return [[jnp.where(too_big, jnp.nan, flat[4 * r + c]) for c in range(4)] for r in range(4)]
 
