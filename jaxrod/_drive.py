@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_derivatives import SymbolicZero
 
 from . import _ode
 
@@ -122,22 +124,48 @@ def phases(t, omega_modes):
     return jnp.stack([jnp.cos(ph), jnp.sin(ph)], axis=-1)
 
 
+@jax.custom_jvp
 def theta_series(trig, coef):
     r"""$\sum_k c_{k,1}\cos + c_{k,2}\sin$: `trig` `(T, k, 2)`, `coef` `(P..., k, 2)` ->
     `(T, P...)`.
 
     For a few modes, explicit broadcasting: the contraction is tiny, and as a dot it would not fuse
     with the cos/sin that follow. For many modes, one contraction (linear cost, no unrolling).
+    Derivatives (a custom JVP, the same values): the tangent is the contraction as a dot, whose
+    transpose is a dot too (transposed, the broadcast form reduces over `T` through broadcast
+    copies of `trig` as large as the output: most of a gradient's cost).
     """
     k = coef.shape[-2]
     if k > 4:
-        return jnp.einsum("tkc,...kc->t...", trig, coef)
+        return _contract(trig, coef)
     extra = (None,) * (coef.ndim - 2)
     out = 0.0
     for i in range(k):
         out = out + trig[(slice(None), i, 0, *extra)] * coef[None, ..., i, 0]
         out = out + trig[(slice(None), i, 1, *extra)] * coef[None, ..., i, 1]
     return out
+
+
+def _contract(trig, coef):
+    return jnp.einsum("tkc,...kc->t...", trig, coef)
+
+
+def _theta_series_jvp(primals, tangents):
+    trig, coef = primals
+    d_trig, d_coef = tangents
+    out = theta_series(trig, coef)
+    tangent = None
+    if type(d_coef) is not SymbolicZero:
+        tangent = _contract(trig, d_coef)
+    if type(d_trig) is not SymbolicZero:
+        extra = _contract(d_trig, coef)
+        tangent = extra if tangent is None else tangent + extra
+    if tangent is None:
+        tangent = jnp.zeros_like(out)
+    return out, tangent
+
+
+theta_series.defjvp(_theta_series_jvp, symbolic_zeros=True)
 
 
 def envelope(coef):
