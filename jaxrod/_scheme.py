@@ -76,6 +76,8 @@ class Evaluation(eqx.Module):
         r, theta, kappa, tip: the outputs, `(T, N, 2)`, `(T, N)`, `(T, N)`, `(T, 2)`.
         quad_error: the quadrature's error estimate (length units).
         time_error: the time evaluation's error estimate (length units).
+        positions_finite: a proof that `r` and `tip` are finite, from a bound on their
+            coefficients (None: they must be read to know).
     """
 
     r: Float[Array, "T N 2"] | None
@@ -84,6 +86,7 @@ class Evaluation(eqx.Module):
     tip: Float[Array, "T 2"] | None
     quad_error: Float[Array, ""]
     time_error: Float[Array, ""]
+    positions_finite: Bool[Array, ""] | None = None
 
 
 class AbstractScheme(eqx.Module):
@@ -177,14 +180,13 @@ def frames(sp: Spatial, t, *, outputs, time, check=None) -> Evaluation:
     dtype = sp.omega_modes.dtype
     trig = _drive.phases(t, sp.omega_modes)
     quad_err = time_err = jnp.zeros((), dtype)
-    r_out = tip = None
+    r_out = tip = finite = None
     if sp.nodes is not None:
-        dirs, th_max, time_err = time.directions(t, sp)
-        r_all = sp.base[None, None, :] + dirs  # (T, O, 2): outputs first, r(L) last
-        r_out, tip = r_all[:, : sp.n_out], r_all[:, -1]
-        quad_err, f, direct = quadrature_check(sp, t, th_max) if check is None else check
+        pos = time.positions(t, sp, sp.n_out, outputs)
+        r_out, tip, time_err, finite = pos.r, pos.tip, pos.error, pos.finite
+        quad_err, f, direct = quadrature_check(sp, t, pos.theta_max) if check is None else check
         if hasattr(time, "check"):  # the direct evaluation at the checked frames
-            time_err = jnp.maximum(time_err, time.check(t[f], sp, dirs[f], direct))
+            time_err = jnp.maximum(time_err, time.check(t[f], sp, pos.directions_at(f), direct))
     theta = kappa = None
     if "theta" in outputs:
         theta = sp.theta0 + _drive.theta_series(trig, sp.theta_out)
@@ -197,6 +199,7 @@ def frames(sp: Spatial, t, *, outputs, time, check=None) -> Evaluation:
         tip=tip if "tip" in outputs else None,
         quad_error=quad_err,
         time_error=time_err,
+        positions_finite=finite,
     )
 
 
@@ -208,3 +211,44 @@ def structure_minimum(rod, points):
         jax.vmap(rod.bending_stiffness)(points),
     ]
     return jnp.min(jnp.stack([jnp.min(v) for v in values]))
+
+
+def outputs_finite(sp: Spatial, t, ev: Evaluation):
+    """Whether every output of `ev` is finite: proved from bounds on the coefficients where
+    possible (nothing over the frames is read), else read."""
+    return _proved_or_read(ev.positions_finite, (ev.r, ev.tip)) & _proved_or_read(
+        _angles_bounded(sp, t), (ev.theta, ev.kappa)
+    )
+
+
+def _proved_or_read(proof, arrays):
+    """Whether every entry of `arrays` is finite: true where `proof` (a bound far below overflow)
+    says so, else read (a scalar `cond`: the frames' arrays are read only when the bound fails)."""
+    arrays = [a for a in arrays if a is not None]
+    if not arrays:
+        return jnp.array(True)
+
+    def read(arrays):
+        return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in arrays]))
+
+    if proof is None:
+        return read(arrays)
+    return jax.lax.cond(proof, lambda arrays: jnp.array(True), read, arrays)
+
+
+def _angles_bounded(sp, t):
+    r"""A proof that $\theta$ and $\kappa$ at the outputs are finite at every frame: each is a
+    constant plus $\sum_k c_{k1}\cos + c_{k2}\sin$ of finite phases, so bounded by the constant
+    plus $\sum_k |c_{k1}| + |c_{k2}|$ (a NaN propagates); far below overflow, every value is
+    finite."""
+    big = jnp.finfo(t.dtype).max / 4
+
+    def bound(coef):
+        if coef is None:
+            return 0.0
+        return jnp.max(jnp.sum(jnp.abs(coef), axis=(-2, -1)), initial=0.0)
+
+    bound_t = jnp.abs(sp.theta0) + bound(sp.theta_out)
+    bound_k = bound(sp.kappa_out)
+    phases_ok = jnp.all(jnp.isfinite(_drive.phases(t, sp.omega_modes)))
+    return (bound_t <= big) & (bound_k <= big) & phases_ok

@@ -30,7 +30,7 @@ from ._options import (
 from ._profiles import _is_concrete
 from ._programs import stored_jit
 from ._scene import Scene, check_structure
-from ._scheme import AbstractScheme, frames, quadrature_check
+from ._scheme import AbstractScheme, frames, outputs_finite, quadrature_check
 from ._validity import SimulationError, Validity
 
 #: Refinement stops after this many doublings of the panels.
@@ -428,10 +428,7 @@ def _frames(length, sp, t, s, time, outputs, amplitude, kappa_limit, info, check
     name, kind, nodes, panels, refinements, tol = info
     ev = frames(sp, t, outputs=outputs, time=time, check=check)
     dtype = t.dtype
-    finite = jnp.array(True)
-    for v in (ev.r, ev.theta, ev.kappa, ev.tip):
-        if v is not None:
-            finite = finite & jnp.all(jnp.isfinite(v))
+    finite = outputs_finite(sp, t, ev)
     env_t, env_k = sp.max_abs_theta, sp.max_abs_kappa
     finite = finite & jnp.isfinite(env_t) & jnp.isfinite(env_k) & jnp.isfinite(ev.quad_error)
     L = length.astype(dtype)

@@ -21,7 +21,8 @@ from __future__ import annotations
 import abc
 import fractions
 import math
-from typing import ClassVar
+from collections.abc import Callable
+from typing import Any, ClassVar, NamedTuple
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -33,6 +34,17 @@ from ._drive import phases, theta_series
 MAX_HARMONIC = 64
 #: Sample counts the automatic choice rounds up to (each a new compilation).
 SIZE_CLASSES = (16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512, 768, 1024, 1536, 2048)
+
+
+class Positions(NamedTuple):
+    """What `AbstractTimeEvaluation.positions` returns (see there)."""
+
+    r: Any
+    tip: Any
+    theta_max: Any
+    error: Any
+    directions_at: Callable
+    finite: Any
 
 
 class AbstractTimeEvaluation(eqx.Module):
@@ -54,6 +66,30 @@ class AbstractTimeEvaluation(eqx.Module):
             evaluation's own error estimate in units of length.
         """
         raise NotImplementedError
+
+    def positions(self, t, spatial, n_out: int, outputs):
+        r"""The centre-line at the outputs and the tip, at every frame.
+
+        Args:
+            t: `(T,)` frame times; spatial: the coefficients; n_out: the output points (the
+            reduced directions are the outputs, then the tip); outputs: the names asked for.
+
+        Returns:
+            `Positions`: `r (T, n_out, 2)` and `tip (T, 2)` (None where not asked for), the
+            largest $|\theta|$ per frame (or None), the evaluation's error estimate, a function
+            giving the reduced directions at frames `index` (what the checks compare), and
+            `finite`: a proof that `r` and `tip` are finite (None: they must be read to know).
+        """
+        dirs, th_max, err = self.directions(t, spatial)
+        r_all = spatial.base[None, None, :] + dirs  # (T, O, 2): outputs first, r(L) last
+        return Positions(
+            r=r_all[:, :n_out] if "r" in outputs else None,
+            tip=r_all[:, -1] if "tip" in outputs else None,
+            theta_max=th_max,
+            error=err,
+            directions_at=lambda index: dirs[index],
+            finite=None,
+        )
 
     def resolved(self, spatial, t_count: int):
         """The evaluation to run for these coefficients (host side, concrete values): a choice
@@ -277,7 +313,9 @@ class Spectral(AbstractTimeEvaluation):
         c, s = jnp.cos(shift)[:, None], jnp.sin(shift)[:, None]
         return (re * c) + 1j * (im * c), (re * s) + 1j * (im * s)
 
-    def directions(self, t, spatial):
+    def _coefficients(self, spatial):
+        """`(coef (2K, O, 2), w0, K, tail)`: the real form of the retained harmonics of the
+        reduced (cos, sin), the base angular frequency, and the size of the top harmonics."""
         h = harmonics(spatial.m)
         if h is None:
             raise ValueError(
@@ -285,7 +323,7 @@ class Spectral(AbstractTimeEvaluation):
             )
         if self.samples is None:
             raise ValueError("`Spectral(samples=None)` must be resolved before it runs.")
-        m0, n = h
+        _, n = h
         M = int(self.samples)
         dtype = spatial.omega_modes.dtype
         K = M // 2 + 1
@@ -313,15 +351,46 @@ class Spectral(AbstractTimeEvaluation):
             axis=0,
         )  # (2K, O, 2)
         w0 = spatial.omega_modes[0] / n[0]
-        arg = t[:, None] * (w0 * jnp.arange(K, dtype=dtype))[None, :]  # (T, K)
-        basis = jnp.concatenate([jnp.cos(arg), jnp.sin(arg)], axis=1)  # (T, 2K)
-        o = coef.shape[1]
-        dirs = (basis @ coef.reshape(2 * K, 2 * o)).reshape(t.shape[0], o, 2)
         # the size of the two highest retained harmonics (what is aliased is smaller still)
         top = jnp.abs(fc[-2:]) + jnp.abs(fs[-2:])  # (2, O)
         tail = 2.0 * jnp.max(jnp.sum(top, axis=0))
-        del m0
+        return coef, w0, K, tail
+
+    @staticmethod
+    def _basis(t, w0, K):
+        """`(T, 2K)`: cos and sin of each retained harmonic at the frames (column 0 is 1)."""
+        arg = t[:, None] * (w0 * jnp.arange(K, dtype=t.dtype))[None, :]  # (T, K)
+        return jnp.concatenate([jnp.cos(arg), jnp.sin(arg)], axis=1)
+
+    def directions(self, t, spatial):
+        coef, w0, K, tail = self._coefficients(spatial)
+        o = coef.shape[1]
+        dirs = (self._basis(t, w0, K) @ coef.reshape(2 * K, 2 * o)).reshape(t.shape[0], o, 2)
         return dirs, None, tail
+
+    def positions(self, t, spatial, n_out, outputs):
+        r"""As the base class, with the base point folded into the constant harmonic and one
+        product per output asked for (no sum or copy over the frames' arrays). `finite` is the
+        bound $\sum_n |c_n|$ of every output (each basis value lies in $[-1, 1]$): far below
+        overflow, with finite basis values, every position is finite (nothing is read)."""
+        coef, w0, K, tail = self._coefficients(spatial)
+        folded = coef.at[0].add(spatial.base.astype(coef.dtype)[None, :])
+        basis = self._basis(t, w0, K)
+        n_t = t.shape[0]
+        r = tip = None
+        if "r" in outputs:
+            r = (basis @ folded[:, :n_out].reshape(2 * K, 2 * n_out)).reshape(n_t, n_out, 2)
+        if "tip" in outputs:
+            tip = basis @ folded[:, -1]
+        bound = jnp.max(jnp.sum(jnp.abs(folded), axis=0))
+        finite = (bound <= jnp.finfo(coef.dtype).max / 4) & jnp.all(jnp.isfinite(basis))
+        o = coef.shape[1]
+
+        def directions_at(index):
+            at = self._basis(t[index], w0, K) @ coef.reshape(2 * K, 2 * o)
+            return at.reshape(-1, o, 2)
+
+        return Positions(r, tip, None, tail, directions_at, finite)
 
     def check(self, t_check, spatial, dirs_check, direct=None):
         """The direct evaluation at frames `t_check` (`direct`, when the quadrature check has

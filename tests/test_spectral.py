@@ -181,3 +181,42 @@ def test_auto_under_a_transformation():
     assert np.max(np.abs(np.asarray(small) - np.asarray(direct.r))) <= 1e-12 * L
     _, v_large = run(_scene(12.0))  # |theta| of tens of radians: 64 samples alias
     assert not bool(v_large.time_ok) and not bool(v_large.ok)
+
+
+@pytest.mark.parametrize("time", [jaxrod.Spectral(32), jaxrod.Direct()])
+@pytest.mark.parametrize("scheme", ["prefix", "continuous"])
+def test_finite_means_every_output_is_finite(scheme, time):
+    """`validity.finite` says whether every r, tip, theta and kappa is finite, whether the bound on
+    their coefficients settles it (far below overflow) or the outputs are read (a bound near or
+    past overflow, or a NaN): coefficients past the bound with finite outputs stay finite; inf or
+    NaN in the base point or in theta's coefficients are found."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    from jaxrod._simulate import _frames, _spatial
+
+    scene = _scene(1.0)
+    s, t = jnp.asarray(S), jnp.asarray(T)
+    outputs = ("r", "theta", "kappa", "tip")
+    sch = jaxrod.as_scheme(scheme).prepared(scene, s, concrete=True)
+    sp = _spatial(scene, sch, s, outputs, "equation")
+    info = (scheme, "gauss", 12, int(sch.quadrature.panels), 0, None)
+
+    def finite(sp):
+        res = _frames(scene.rod.length, sp, t, s, time, outputs, "equation", 20.0, info, None)
+        every = all(bool(np.all(np.isfinite(np.asarray(x)))) for x in (res.r, res.tip))
+        every &= all(bool(np.all(np.isfinite(np.asarray(x)))) for x in (res.theta, res.kappa))
+        return bool(res.validity.finite), every
+
+    cases = [
+        (lambda x: x.base, lambda b: b, True),
+        (lambda x: x.base, lambda b: b.at[0].set(1e308), True),  # past the bound, finite
+        (lambda x: x.base, lambda b: b.at[0].set(np.inf), False),
+        (lambda x: x.base, lambda b: b.at[1].set(np.nan), False),
+        (lambda x: x.theta_out, lambda c: c * 1e307, True),  # |theta| ~ 1e307: still finite
+        (lambda x: x.theta_out, lambda c: c.at[3, 0, 1].set(np.inf), False),
+        (lambda x: x.kappa_out, lambda c: c.at[0, 0, 0].set(np.nan), False),
+    ]
+    for where, change, want in cases:
+        got, every = finite(eqx.tree_at(where, sp, change(where(sp))))
+        assert (got, every) == (want, want), (where(sp).shape, want)
