@@ -362,11 +362,15 @@ class Spectral(AbstractTimeEvaluation):
         arg = t[:, None] * (w0 * jnp.arange(K, dtype=t.dtype))[None, :]  # (T, K)
         return jnp.concatenate([jnp.cos(arg), jnp.sin(arg)], axis=1)
 
+    @staticmethod
+    def _product(basis, coef):
+        """`(T, O, 2)`: the series of coefficients `coef` `(2K, O, 2)` at the frames of `basis`."""
+        flat = basis @ coef.reshape(coef.shape[0], -1)
+        return flat.reshape(basis.shape[0], coef.shape[1], 2)
+
     def directions(self, t, spatial):
         coef, w0, K, tail = self._coefficients(spatial)
-        o = coef.shape[1]
-        dirs = (self._basis(t, w0, K) @ coef.reshape(2 * K, 2 * o)).reshape(t.shape[0], o, 2)
-        return dirs, None, tail
+        return self._product(self._basis(t, w0, K), coef), None, tail
 
     def positions(self, t, spatial, n_out, outputs):
         r"""As the base class, with the base point folded into the constant harmonic and one
@@ -376,19 +380,13 @@ class Spectral(AbstractTimeEvaluation):
         coef, w0, K, tail = self._coefficients(spatial)
         folded = coef.at[0].add(spatial.base.astype(coef.dtype)[None, :])
         basis = self._basis(t, w0, K)
-        n_t = t.shape[0]
-        r = tip = None
-        if "r" in outputs:
-            r = (basis @ folded[:, :n_out].reshape(2 * K, 2 * n_out)).reshape(n_t, n_out, 2)
-        if "tip" in outputs:
-            tip = basis @ folded[:, -1]
+        r = self._product(basis, folded[:, :n_out]) if "r" in outputs else None
+        tip = basis @ folded[:, -1] if "tip" in outputs else None
         bound = jnp.max(jnp.sum(jnp.abs(folded), axis=0))
         finite = (bound <= jnp.finfo(coef.dtype).max / 4) & jnp.all(jnp.isfinite(basis))
-        o = coef.shape[1]
 
         def directions_at(index):
-            at = self._basis(t[index], w0, K) @ coef.reshape(2 * K, 2 * o)
-            return at.reshape(-1, o, 2)
+            return self._product(self._basis(t[index], w0, K), coef)
 
         return Positions(r, tip, None, tail, directions_at, finite)
 

@@ -15,7 +15,7 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from .._batch import most_squarings, squarings_needed
+from .._batch import default_s, most_squarings, squarings_needed
 from .._chunked import ChunkedMap
 from .._stack import member
 from ._sweep_values import cell_function
@@ -129,8 +129,6 @@ def _most_squarings(builder):
 def _batch_probe(builder, scheme, t, kappa_limit, tips, chunk, devices):
     """The scheme's initial panels if every probe cell (and comparison) is resolved there, or
     needs no refinement (not finite, huge θ), run through the sweep's cell function; else None."""
-    from .._batch import default_s
-
     if chunk is None or jax.process_count() > 1:
         return None
     ref = builder.reference
