@@ -152,3 +152,66 @@ def test_the_command_line_runs_its_stored_programs_without_tracing_them(tmp_path
     assert "Finished tracing _spatial_checked" not in runs[1].stderr
     assert list((tmp_path / "cache" / "programs").glob("*.jaxprog"))
     assert runs[0].stdout == runs[1].stdout
+
+
+_RETRY_SCRIPT = r"""
+import sys
+import jax
+import jaxrod
+from jaxrod import _programs
+from jaxrod.io import configure_application, guarded
+
+missing = jax.errors.JaxRuntimeError(
+    "INTERNAL: Error dispatching computation: Function wrapped_broadcast not found (type id: 1)"
+)
+calls, lines = [], []
+
+def main(argv):
+    lines.append(configure_application())
+    calls.append(_programs._STORE)
+    scene = jaxrod.Scene(
+        rod=jaxrod.Rod(2.0, radius=1.0, density=1.5, youngs_modulus=9.0),
+        drive=jaxrod.Drive(P=1.0, modes=[jaxrod.Mode(3.0, [0.1, 0, 0, 0], [0, 0.1, 0, 0])]),
+        settings=jaxrod.Settings(points=20, frames=4),
+    )
+    jaxrod.simulate(scene, "continuous")
+    if argv == ["missing"] and len(calls) == 1 or argv == ["always"]:
+        raise missing
+    if argv == ["other"]:
+        raise RuntimeError("INTERNAL: something else")
+    return 0
+
+status = guarded("demo", main, sys.argv[1:])
+print(status, len(calls), [store is None for store in calls])
+print(lines[-1])
+print(bool(_programs._Stored.programs), jax.config.jax_enable_compilation_cache)
+"""
+
+
+@pytest.mark.parametrize("case", ["missing", "always", "other", "no-cache"])
+def test_missing_compiled_code_reruns_once_without_the_cache(tmp_path, case):
+    # An executable that XLA cannot run because part of its compiled code is missing (as from a
+    # damaged cache entry) is run again once, from the start, with the cache given up; any other
+    # error, a second failure, or the same failure with no cache in use, is reported at once.
+    cache = "off" if case == "no-cache" else str(tmp_path / "cache")
+    out = subprocess.run(
+        [sys.executable, "-c", _RETRY_SCRIPT, "missing" if case == "no-cache" else case],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=dict(os.environ, JAXROD_CACHE_DIR=cache),
+    )
+    assert out.returncode == 0, out.stderr
+    status, last, state = out.stdout.splitlines()[-3:]
+    retried = "running again without the cache" in out.stderr
+    if case == "missing":
+        assert status == "0 2 [False, True]" and retried
+        assert last.startswith("compilation cache: off (bypassed")
+        assert state == "False False"  # nothing stored in memory, JAX's cache switched off
+    elif case == "always":
+        assert status == "1 2 [False, True]" and retried
+        assert "internal error: JaxRuntimeError" in out.stderr
+    else:
+        assert status == ("1 1 [False]" if case == "other" else "1 1 [True]") and not retried
+        assert "internal error" in out.stderr

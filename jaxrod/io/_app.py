@@ -15,10 +15,14 @@ from pathlib import Path
 
 from ._files import atomic_write_bytes
 
-__all__ = ["cache_directory", "configure_application"]
+__all__ = ["bypass_cache", "cache_directory", "configure_application", "compiled_code_missing"]
 
 #: Environment variable naming the compilation cache directory (`off` or empty: no cache).
 CACHE_ENV = "JAXROD_CACHE_DIR"
+
+# the cache folder this process set up (None: none), and whether it was given up (`bypass_cache`)
+_IN_USE: list = [None]
+_BYPASSED: list = [False]
 
 
 def cache_directory() -> Path | None:
@@ -66,6 +70,8 @@ def configure_application(*, x64: bool = True, cache: bool = True, programs: boo
     folder = cache_directory() if cache else None
     if folder is None:
         return "compilation cache: off"
+    if _BYPASSED[0]:
+        return f"compilation cache: off (bypassed in this process: {folder})"
     if _writable(folder):
         state = "on"
     elif folder.is_dir() and os.access(folder, os.R_OK | os.X_OK):
@@ -74,6 +80,7 @@ def configure_application(*, x64: bool = True, cache: bool = True, programs: boo
     else:
         return f"compilation cache: off ({folder} cannot be created or read)"
     jax.config.update("jax_compilation_cache_dir", str(folder))
+    _IN_USE[0] = folder
     # cache every compilation: the CLI's are each a fraction of a second to a few seconds
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
@@ -82,6 +89,41 @@ def configure_application(*, x64: bool = True, cache: bool = True, programs: boo
 
         install_store(ProgramFiles(folder / "programs", writable=state == "on"))
     return f"compilation cache: {state} ({folder})"
+
+
+def compiled_code_missing(err: BaseException) -> bool:
+    """Whether `err` is XLA failing to find a compiled function of an executable it runs (as when
+    an executable loaded from a compilation cache lacks some of its code)."""
+    import re
+
+    return isinstance(err, RuntimeError) and bool(
+        re.search(r"Function \S+ not found \(type id", str(err))
+    )
+
+
+def bypass_cache() -> Path | None:
+    """Stop using the compilation cache in this process: JAX's persistent cache and jaxrod's stored
+    programs are switched off and every executable already in memory is dropped, so that what runs
+    next is compiled afresh; a later `configure_application` leaves the cache off.
+
+    Returns:
+        The cache folder that was in use, or None when none was (then nothing changes).
+    """
+    folder = _IN_USE[0]
+    if folder is None or _BYPASSED[0]:
+        return None
+    import jax
+    from jax.experimental.compilation_cache import compilation_cache
+
+    from .._programs import forget_programs, install_store
+
+    _BYPASSED[0] = True
+    jax.config.update("jax_enable_compilation_cache", False)
+    compilation_cache.reset_cache()
+    install_store(None)
+    forget_programs()
+    jax.clear_caches()
+    return folder
 
 
 def source_hash() -> str:

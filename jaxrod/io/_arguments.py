@@ -143,16 +143,33 @@ def argv_problem(argv) -> str | None:
 def guarded(prog: str, main, argv) -> int:
     """`main(argv)` with the last-resort handling of a command line: Ctrl-C is exit status 130,
     argparse's exits (`--help`, a usage error) are returned rather than raised, and any other
-    exception is reported by `internal_error` (exit status 1) instead of a traceback."""
-    try:
-        return main(argv)
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
-    except SystemExit as err:  # argparse: --help (0) or a usage error (2)
-        return err.code if isinstance(err.code, int) else 2
-    except Exception as err:  # noqa: BLE001 - the last resort: a bug report, not a traceback
-        return internal_error(prog, err)
+    exception is reported by `internal_error` (exit status 1) instead of a traceback.
+
+    An executable that fails because XLA cannot find part of its compiled code (a damaged or
+    foreign entry of the compilation cache) is not reported at once: the cache is given up for this
+    process (`bypass_cache`, said on stderr) and the command runs once more, from the start, with
+    everything compiled afresh; a command that is rerun resumes or rewrites what the first run left.
+    """
+    from ._app import bypass_cache, compiled_code_missing
+
+    while True:
+        try:
+            return main(argv)
+        except KeyboardInterrupt:
+            print(f"{prog}: interrupted", file=sys.stderr)
+            return 130
+        except SystemExit as err:  # argparse: --help (0) or a usage error (2)
+            return err.code if isinstance(err.code, int) else 2
+        except Exception as err:  # noqa: BLE001 - the last resort: a bug report, not a traceback
+            folder = bypass_cache() if compiled_code_missing(err) else None
+            if folder is None:
+                return internal_error(prog, err)
+            print(
+                f"{prog}: a compiled program could not run ({type(err).__name__}: {err}); it may "
+                f"come from a damaged or foreign entry of the compilation cache {folder} (delete "
+                f"that folder, or set JAXROD_CACHE_DIR=off): running again without the cache",
+                file=sys.stderr,
+            )
 
 
 def internal_error(prog: str, err: BaseException) -> int:
