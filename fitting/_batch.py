@@ -34,6 +34,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxrod.io import compiled_code_missing
+
 from . import _initial, _problem
 from ._fit import FitResult, _arrays_to_tree, _perturbed_start, _tree_to_arrays
 from ._io import atomic_write_bytes, atomic_write_text
@@ -384,6 +386,8 @@ def fit_batch(
         try:
             problem, params0, info = _initial.build_problem(target, config, base_scene)
         except (ValueError, RuntimeError) as err:
+            if compiled_code_missing(err):  # not the target's fault: `guarded` reruns the batch
+                raise
             e.status, e.reason = "failed", f"cannot set up the fit: {err}"
             _finish(e, folder, fingerprint)
             continue
@@ -456,6 +460,8 @@ def fit_batch(
             try:
                 _report.write_outputs(res, folder, base_spec=base_spec, pictures=pictures)
             except Exception as err:  # noqa: BLE001 - one target's report must not stop the rest
+                if compiled_code_missing(err):
+                    raise
                 e.status, e.reason = "failed", f"writing the outputs failed: {err!r}"
                 _finish(e, folder, fingerprint)
                 continue

@@ -89,3 +89,43 @@ def test_batch_fit_recovers_each_target_and_reports_a_broken_one(tmp_path, capsy
     assert os.path.getmtime(out / "cell0" / "report.json") == mtime
     again = _rows(out)
     assert again["cell1"]["log_radius[s=0]"] == rows["cell1"]["log_radius[s=0]"]
+
+
+def test_missing_compiled_code_is_not_recorded_as_the_targets_failure(
+    tmp_path, monkeypatch, capsys
+):
+    # XLA failing to find a compiled function is the cache's fault, not the target's: it must reach
+    # the command line's handler (which reruns without the cache when one is in use; the tests run
+    # with none, so it is reported), and not be written down as this target's lasting failure,
+    # which a rerun would then skip. Any other error setting up a fit is the target's failure.
+    import jax
+
+    from fitting import _initial
+
+    scene = demo.demo_scene()
+    s = np.linspace(0.0, demo.DEMO_LENGTH, 9)
+    t = np.linspace(0.0, demo.DEMO_PERIOD, 6, endpoint=False)
+    target = synthetic_target(scene, s, t, noise=0.0, seed=0, period=1.5)
+    for name in ("cell", "other"):
+        np.savez(tmp_path / f"{name}.npz", **target)
+    out = tmp_path / "fits"
+    args = ["fit", str(tmp_path / "cell.npz"), str(tmp_path / "other.npz"), "--out", str(out)]
+    args += ["--no-plots", "--no-progress"]
+    for error, recorded in (
+        (
+            jax.errors.JaxRuntimeError(
+                "INTERNAL: Function wrapped_broadcast not found (type id: 1)"
+            ),
+            False,
+        ),
+        (RuntimeError("INTERNAL: something else"), True),
+    ):
+
+        def broken(*a, error=error, **k):
+            raise error
+
+        monkeypatch.setattr(_initial, "build_problem", broken)
+        assert cli(args) == 1
+        err = capsys.readouterr().err
+        assert ("internal error" in err) is not recorded
+        assert (out / "cell" / "batch.json").exists() is recorded

@@ -5,6 +5,7 @@ Nothing here is part of the numerical core; it builds `jaxrod.Scene` objects and
 
 from ._app import bypass_cache as bypass_cache
 from ._app import cache_directory as cache_directory
+from ._app import compiled_code_missing as compiled_code_missing
 from ._app import configure_application as configure_application
 from ._arguments import argv_problem as argv_problem
 from ._arguments import guarded as guarded
