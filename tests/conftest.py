@@ -47,6 +47,7 @@ GROUP_SECONDS = {
     "test_fitting_tip": 100,
     "test_gradients": 100,
     "test_batch": 100,
+    "test_programs": 85,
     "test_docs": 80,
     "test_stress": 55,
     "test_sweep_two": 50,

@@ -164,54 +164,81 @@ from jaxrod.io import configure_application, guarded
 missing = jax.errors.JaxRuntimeError(
     "INTERNAL: Error dispatching computation: Function wrapped_broadcast not found (type id: 1)"
 )
-calls, lines = [], []
+scene = jaxrod.Scene(
+    rod=jaxrod.Rod(2.0, radius=1.0, density=1.5, youngs_modulus=9.0),
+    drive=jaxrod.Drive(P=1.0, modes=[jaxrod.Mode(3.0, [0.1, 0, 0, 0], [0, 0.1, 0, 0])]),
+    settings=jaxrod.Settings(points=20, frames=4),
+)
 
-def main(argv):
-    lines.append(configure_application())
-    calls.append(_programs._STORE)
-    scene = jaxrod.Scene(
-        rod=jaxrod.Rod(2.0, radius=1.0, density=1.5, youngs_modulus=9.0),
-        drive=jaxrod.Drive(P=1.0, modes=[jaxrod.Mode(3.0, [0.1, 0, 0, 0], [0, 0.1, 0, 0])]),
-        settings=jaxrod.Settings(points=20, frames=4),
-    )
-    jaxrod.simulate(scene, "continuous")
-    if argv == ["missing"] and len(calls) == 1 or argv == ["always"]:
-        raise missing
-    if argv == ["other"]:
-        raise RuntimeError("INTERNAL: something else")
-    return 0
+for case in sys.argv[1:]:
+    calls, lines = [], []
 
-status = guarded("demo", main, sys.argv[1:])
-print(status, len(calls), [store is None for store in calls])
-print(lines[-1])
-print(bool(_programs._Stored.programs), jax.config.jax_enable_compilation_cache)
+    def main(argv):
+        lines.append(configure_application())
+        calls.append(_programs._STORE is None)
+        jaxrod.simulate(scene, "continuous")
+        if argv == "always" or (argv == "missing" and len(calls) == 1):
+            raise missing
+        if argv == "other":
+            raise RuntimeError("INTERNAL: something else")
+        return 0
+
+    status = guarded("demo", main, case)
+    print(case, status, calls, lines[-1], bool(_programs._Stored.programs),
+          jax.config.jax_enable_compilation_cache, file=sys.stderr, flush=True)
+    print("---", file=sys.stderr, flush=True)
 """
 
 
-@pytest.mark.parametrize("case", ["missing", "always", "other", "no-cache"])
-def test_missing_compiled_code_reruns_once_without_the_cache(tmp_path, case):
-    # An executable that XLA cannot run because part of its compiled code is missing (as from a
-    # damaged cache entry) is run again once, from the start, with the cache given up; any other
-    # error, a second failure, or the same failure with no cache in use, is reported at once.
-    cache = "off" if case == "no-cache" else str(tmp_path / "cache")
+def _retry_run(tmp_path, *cases):
     out = subprocess.run(
-        [sys.executable, "-c", _RETRY_SCRIPT, "missing" if case == "no-cache" else case],
+        [sys.executable, "-c", _RETRY_SCRIPT, *cases],
         cwd=tmp_path,
         capture_output=True,
         text=True,
         timeout=300,
-        env=dict(os.environ, JAXROD_CACHE_DIR=cache),
+        env=dict(os.environ, JAXROD_CACHE_DIR=str(tmp_path / "cache")),
     )
     assert out.returncode == 0, out.stderr
-    status, last, state = out.stdout.splitlines()[-3:]
-    retried = "running again without the cache" in out.stderr
-    if case == "missing":
-        assert status == "0 2 [False, True]" and retried
-        assert last.startswith("compilation cache: off (bypassed")
-        assert state == "False False"  # nothing stored in memory, JAX's cache switched off
-    elif case == "always":
-        assert status == "1 2 [False, True]" and retried
-        assert "internal error: JaxRuntimeError" in out.stderr
-    else:
-        assert status == ("1 1 [False]" if case == "other" else "1 1 [True]") and not retried
-        assert "internal error" in out.stderr
+    parts = out.stderr.split("---\n")[: len(cases)]
+    return {case: part for case, part in zip(cases, parts)}
+
+
+def _summary(part):
+    return part.strip().splitlines()[-1]
+
+
+def test_missing_compiled_code_reruns_once_without_the_cache(tmp_path):
+    # An executable that XLA cannot run because part of its compiled code is missing (as from a
+    # damaged cache entry) is run again once, from the start, with the cache given up; any other
+    # error, or a second failure, is reported at once (each case in a process of its own making,
+    # since giving the cache up is for the whole process and happens once).
+    first = _retry_run(tmp_path, "other", "missing")
+    other, missing = first["other"], first["missing"]
+    assert _summary(other).startswith("other 1 [False] compilation cache: on")
+    assert "internal error: RuntimeError" in other and "running again" not in other
+    assert "running again without the cache" in missing
+    assert _summary(missing).startswith("missing 0 [False, True] compilation cache: off (bypassed")
+    assert _summary(missing).endswith("False False")  # nothing held in memory; JAX's cache off
+    always = _retry_run(tmp_path, "always")["always"]
+    assert "running again without the cache" in always
+    assert "internal error: JaxRuntimeError" in always
+    assert _summary(always).startswith("always 1 [False, True]")
+
+
+def test_missing_compiled_code_without_a_cache_is_reported(monkeypatch, capsys):
+    from jaxrod.io import _app, guarded
+
+    monkeypatch.setattr(_app, "_IN_USE", [None])  # no cache in use: nothing to give up
+    calls = []
+
+    def main(argv):
+        calls.append(argv)
+        raise jax.errors.JaxRuntimeError(
+            "INTERNAL: Function wrapped_broadcast not found (type id: 1)"
+        )
+
+    assert guarded("demo", main, []) == 1
+    assert len(calls) == 1
+    err = capsys.readouterr().err
+    assert "internal error: JaxRuntimeError" in err and "running again" not in err
