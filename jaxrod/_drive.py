@@ -168,6 +168,12 @@ def _theta_series_jvp(primals, tangents):
 theta_series.defjvp(_theta_series_jvp, symbolic_zeros=True)
 
 
+def far_below_overflow(bound, dtype):
+    """Whether `bound` (on the size of every value of a series) is far below overflow: then every
+    value is finite, without reading any (a NaN bound is not)."""
+    return bound <= jnp.finfo(dtype).max / 4
+
+
 def envelope(coef):
     r"""$\sum_k |(c_{k,1}, c_{k,2})|$ over the last two axes: the largest $|\theta|$ over all
     $t$."""

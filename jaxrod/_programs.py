@@ -25,7 +25,6 @@ import functools
 import hashlib
 import os
 import pickle
-import weakref
 from collections.abc import Callable
 from typing import Protocol
 
@@ -99,7 +98,6 @@ def _aval(x):
 class _Stored:
     # key -> (compiled, output leaves, output treedef) or _UNEXPORTABLE, shared by all functions
     programs: dict = {}
-    instances: weakref.WeakSet = weakref.WeakSet()
 
     def __init__(self, fn):
         self.fn = fn
@@ -107,7 +105,6 @@ class _Stored:
         self.name = f"{fn.__module__}.{fn.__qualname__}"
         self.keys = {}  # the digest of each call signature seen (the digest is ~0.5 ms)
         functools.update_wrapper(self, fn)
-        self.instances.add(self)
 
     def __call__(self, *args, **kwargs):
         store = _STORE
@@ -252,11 +249,8 @@ class _Stored:
 
 
 def forget_programs() -> None:
-    """Drop every program held in memory (they are loaded or compiled again when next called)."""
+    """Drop every stored program held in memory (loaded or compiled again when next called)."""
     _Stored.programs.clear()
-    for fn in list(_Stored.instances):
-        fn.keys.clear()
-        fn.jitted = eqx.filter_jit(fn.fn)
 
 
 def stored_jit(fn: Callable) -> Callable:

@@ -241,7 +241,6 @@ def _angles_bounded(sp, t):
     constant plus $\sum_k c_{k1}\cos + c_{k2}\sin$ of finite phases, so bounded by the constant
     plus $\sum_k |c_{k1}| + |c_{k2}|$ (a NaN propagates); far below overflow, every value is
     finite."""
-    big = jnp.finfo(t.dtype).max / 4
 
     def bound(coef):
         if coef is None:
@@ -251,4 +250,5 @@ def _angles_bounded(sp, t):
     bound_t = jnp.abs(sp.theta0) + bound(sp.theta_out)
     bound_k = bound(sp.kappa_out)
     phases_ok = jnp.all(jnp.isfinite(_drive.phases(t, sp.omega_modes)))
-    return (bound_t <= big) & (bound_k <= big) & phases_ok
+    ok = _drive.far_below_overflow(bound_t, t.dtype) & _drive.far_below_overflow(bound_k, t.dtype)
+    return ok & phases_ok

@@ -28,7 +28,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ._drive import phases, theta_series
+from ._drive import far_below_overflow, phases, theta_series
 
 #: Harmonic numbers above this make a drive count as non-periodic for the spectral evaluation.
 MAX_HARMONIC = 64
@@ -383,7 +383,7 @@ class Spectral(AbstractTimeEvaluation):
         r = self._product(basis, folded[:, :n_out]) if "r" in outputs else None
         tip = basis @ folded[:, -1] if "tip" in outputs else None
         bound = jnp.max(jnp.sum(jnp.abs(folded), axis=0))
-        finite = (bound <= jnp.finfo(coef.dtype).max / 4) & jnp.all(jnp.isfinite(basis))
+        finite = far_below_overflow(bound, coef.dtype) & jnp.all(jnp.isfinite(basis))
 
         def directions_at(index):
             return self._product(self._basis(t[index], w0, K), coef)

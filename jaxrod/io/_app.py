@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import tempfile
 import warnings
 from pathlib import Path
@@ -94,8 +95,6 @@ def configure_application(*, x64: bool = True, cache: bool = True, programs: boo
 def compiled_code_missing(err: BaseException) -> bool:
     """Whether `err` is XLA failing to find a compiled function of an executable it runs (as when
     an executable loaded from a compilation cache lacks some of its code)."""
-    import re
-
     return isinstance(err, RuntimeError) and bool(
         re.search(r"Function \S+ not found \(type id", str(err))
     )
