@@ -65,6 +65,7 @@ _NAMES = {
     "Auto": "_time",
     "Direct": "_time",
     "Spectral": "_time",
+    "UnrolledDopri8": "_solver",
     "SimulationError": "_validity",
     "Validity": "_validity",
 }

@@ -21,16 +21,24 @@ from . import _drive, _ode, _quadrature
 from ._options import amplitude_factor, default_tolerances
 from ._quadrature import GaussPanels, GridRule
 from ._scheme import AbstractScheme, Spatial, structure_minimum
+from ._solver import UnrolledDopri8
 from ._time import AbstractTimeEvaluation, Auto
+
+DENSE_STEPS = 4096
+"""The step budget of the interpolant that concrete continuous runs keep by default (16
+coefficient arrays of 16 entries per step and distinct $m$ with Dopri8: 8 MB)."""
 
 
 class Continuous(AbstractScheme):
     r"""The equation as written: one ODE solve from 0 to $L$, coefficients varying along $s$.
 
     Args:
-        solver: any diffrax solver (default `diffrax.Dopri8()`). The growing solutions of (4.4)
-            make the problem non-stiff but ill-conditioned, so an explicit high-order solver is the
-            better default; an implicit one such as `diffrax.Kvaerno5()` also works.
+        solver: any diffrax solver (default `diffrax.Dopri8()`; a run whose every input is
+            concrete, never differentiated, uses `jaxrod.UnrolledDopri8()` for it: the same
+            method with its stages unrolled, whose gradient takes much longer to compile). The
+            growing solutions of (4.4) make the problem non-stiff but ill-conditioned, so an
+            explicit high-order solver is the better default; an implicit one such as
+            `diffrax.Kvaerno5()` also works.
         stepsize_controller: default `diffrax.PIDController(rtol, atol)` with rtol, atol =
             1e-13, 1e-14 in float64 (1e-6, 1e-8 in float32).
         adjoint: default `diffrax.RecursiveCheckpointAdjoint()`; use `diffrax.ForwardMode()` for
@@ -40,6 +48,16 @@ class Continuous(AbstractScheme):
             default) or `jaxrod.GridRule()` (on the output points themselves).
         time: how frames are evaluated (default `jaxrod.Auto()`: spectral where the drive is
             periodic and that is cheaper, else `jaxrod.Direct()`).
+        dense_steps: how $\Phi$ reaches the thousands of output points and quadrature nodes.
+            An integer: the solve keeps the solver's interpolant of up to that many steps and
+            evaluates it at all of them at once (the same interpolant diffrax evaluates point
+            by point; a fraction of the time). None: diffrax saves point by point. `"auto"`
+            (default): `DENSE_STEPS` of it when `simulate`'s inputs are concrete, where a solve
+            that needs more steps is repeated point by point with the full `max_steps`; point by
+            point under `jit`, `grad` and `vmap` (no fallback there, and a batch, such as a
+            sweep's chunk or a batch fit, would hold one buffer per member). An explicit integer
+            applies everywhere: a solve that needs more steps is repeated point by point in a
+            concrete run, reported failed in a traced one.
 
     Example:
         >>> import diffrax, jaxrod
@@ -53,6 +71,7 @@ class Continuous(AbstractScheme):
     max_steps: int = eqx.field(static=True, default=16384)
     quadrature: GaussPanels | GridRule = GaussPanels(nodes=3)
     time: AbstractTimeEvaluation = Auto()
+    dense_steps: int | str | None = eqx.field(static=True, default="auto")
 
     name: ClassVar[str] = "continuous"
 
@@ -64,6 +83,13 @@ class Continuous(AbstractScheme):
             )
         if not (isinstance(self.max_steps, (int, np.integer)) and self.max_steps >= 1):
             raise ValueError(f"`max_steps` must be an integer >= 1, got {self.max_steps!r}.")
+        d = self.dense_steps
+        if not (
+            d is None
+            or (isinstance(d, str) and d == "auto")
+            or (isinstance(d, (int, np.integer)) and not isinstance(d, bool) and d >= 1)
+        ):
+            raise ValueError(f"`dense_steps` must be an integer >= 1, None or 'auto', got {d!r}.")
 
     def controller(self, dtype):
         """The step-size controller (the dtype-aware default when none was given)."""
@@ -83,7 +109,15 @@ class Continuous(AbstractScheme):
             stepsize_controller=self.controller(save_s.dtype),
             max_steps=self.max_steps,
             adjoint=self.adjoint,
+            dense_steps=self.dense_budget(concrete=False),
         )
+
+    def dense_budget(self, *, concrete):
+        """The step budget of the kept interpolant (None: saving point by point)."""
+        d = self.dense_steps
+        if not isinstance(d, str):
+            return d
+        return min(self.max_steps, DENSE_STEPS) if concrete else None
 
     def prepared(self, scene, s, *, concrete):
         q = self.quadrature
@@ -93,6 +127,26 @@ class Continuous(AbstractScheme):
             panels = max(1, math.ceil(256 / n_int))
             return dataclasses.replace(self, quadrature=GaussPanels(q.nodes, panels, q.tol))
         return self
+
+    def for_concrete_run(self):
+        """As a run whose every input is concrete uses it: the `"auto"` interpolant budget (it
+        can fall back) and the default Dopri8 unrolled (nothing differentiates the run)."""
+        changes = {}
+        if isinstance(self.dense_steps, str):
+            changes["dense_steps"] = self.dense_budget(concrete=True)
+        if type(self.solver) is diffrax.Dopri8 and self.solver.scan_kind is None:
+            changes["solver"] = UnrolledDopri8()
+        return dataclasses.replace(self, **changes) if changes else self
+
+    def fallback(self, spatial):
+        """Point-by-point saving with the full `max_steps` when the interpolant's smaller step
+        budget ran out (a concrete run repeats its solve once with it), else None."""
+        d = self.dense_steps
+        if isinstance(d, str) or d is None or d >= self.max_steps or bool(spatial.ode_ok):
+            return None
+        if int(spatial.ode_steps) < d:
+            return None  # failed for another reason: more steps would not help
+        return dataclasses.replace(self, dense_steps=None)
 
     def spatial(self, scene, s, *, outputs, amplitude) -> Spatial:
         rod, drive = scene.rod, scene.drive

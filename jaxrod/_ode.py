@@ -16,6 +16,9 @@ $\Phi(0) = \mathbb{1}$) per distinct $\omega$ serves them all: $y(s) = \Phi(s)\,
 
 from __future__ import annotations
 
+import abc
+
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -39,54 +42,104 @@ def _companion_apply(c0, c2, c3, phi):
     return jnp.stack([phi[:, 1, :], phi[:, 2, :], phi[:, 3, :], last], axis=1)
 
 
-def continuous_fundamental(rod, omega, save_s, *, solver, stepsize_controller, max_steps, adjoint):
+class LinearField(eqx.Module):
+    r"""A vector field linear in $y$, $f(t, y) = A(t)\,y$, that can evaluate the coefficients
+    of $A$ at many times at once. `jaxrod.UnrolledDopri8` then evaluates them for all of a step's
+    stages in one batched call (the stages are sequential in $y$, not in $t$), so the step's
+    program holds one copy of the coefficient code instead of one per stage."""
+
+    @abc.abstractmethod
+    def __call__(self, t, y, args):
+        r"""$A(t)\,y$, as any diffrax solver calls a vector field."""
+
+    @abc.abstractmethod
+    def coefficients(self, ts):
+        """The coefficients of $A$ at the times `ts` `(K,)`: a pytree of arrays `(K, ...)`."""
+
+    @abc.abstractmethod
+    def apply(self, coefs, y):
+        r"""$A\,y$ for one time's coefficients."""
+
+
+class _CompanionField(LinearField):
+    r"""$\Phi' = A(s)\Phi$: the coefficients of all of a step's stages evaluated at once."""
+
+    rod: object
+    omega: jax.Array
+
+    def __call__(self, s, phi, args):
+        return _companion_apply(*coefficients(self.rod, s, self.omega**2), phi)
+
+    def coefficients(self, ts):
+        return frozen_operator(self.rod, self.omega, ts)
+
+    def apply(self, coefs, phi):
+        return _companion_apply(*coefs, phi)
+
+
+def continuous_fundamental(
+    rod, omega, save_s, *, solver, stepsize_controller, max_steps, adjoint, dense_steps=None
+):
     r"""$\Phi(s)$ of the variable-coefficient ODE, one diffrax solve from 0 to $L$.
 
     Args:
         omega: `(n,)` distinct angular frequencies.
         save_s: `(M,)` arc lengths in $[0, L]$, any order.
         solver, stepsize_controller, max_steps, adjoint: as in `diffrax.diffeqsolve`.
+        dense_steps: None: save $\Phi$ point by point as the solve passes each of `save_s`
+            (`diffrax.SaveAt(ts=...)`). An integer: keep the solver's interpolant of every step
+            (`SaveAt(dense=True)`, a buffer of `min(max_steps, dense_steps)` steps) and evaluate
+            it at all of `save_s` at once afterwards: the same values (the same interpolant), but
+            without one pass of the solver's save loop per point, much the cheaper for thousands
+            of points. A solve that needs more steps fails (`ok` false, `num_steps` at the budget).
 
     Returns:
         `(Phi, ok, num_steps)` with `Phi` of shape `(M, n, 4, 4)`.
     """
     import diffrax  # only the continuous scheme (and diffrax prefixes) need it: imported on use
 
-    omega2 = omega**2
     n = omega.shape[0]
     dtype = save_s.dtype
 
-    def field(s, phi, args):
-        c0, c2, c3 = coefficients(rod, s, omega2)
-        return _companion_apply(c0, c2, c3, phi)
-
+    field = _CompanionField(rod, omega)
     length = rod.length.astype(dtype)
     # Quadrature nodes computed as left + width * x can round a hair past L.
     save_s = jnp.clip(save_s, 0.0, length)
-    order = jnp.argsort(save_s)
-    ts = save_s[order]
-    y0 = jnp.broadcast_to(jnp.eye(4, dtype=dtype), (n, 4, 4))
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        solver,
+    solve = dict(
         t0=jnp.zeros((), dtype),
         t1=length,
         dt0=None,
-        y0=y0,
-        saveat=diffrax.SaveAt(ts=ts),
+        y0=jnp.broadcast_to(jnp.eye(4, dtype=dtype), (n, 4, 4)),
         stepsize_controller=stepsize_controller,
-        max_steps=max_steps,
         adjoint=adjoint,
         throw=False,
     )
-    inverse = jnp.argsort(order)
-    phi = sol.ys[inverse]
+    if dense_steps is not None:
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(field),
+            solver,
+            saveat=diffrax.SaveAt(dense=True),
+            max_steps=min(max_steps, dense_steps),
+            **solve,
+        )
+        phi = jax.vmap(sol.evaluate)(save_s)
+    else:
+        order = jnp.argsort(save_s)
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(field),
+            solver,
+            saveat=diffrax.SaveAt(ts=save_s[order]),
+            max_steps=max_steps,
+            **solve,
+        )
+        phi = sol.ys[jnp.argsort(order)]
     ok = sol.result == diffrax.RESULTS.successful
     return phi, ok, sol.stats["num_steps"]
 
 
 def frozen_operator(rod, omega, s_points):
-    r"""Companion coefficients frozen at each prefix end $s_i$: three arrays of shape `(N, n)`."""
+    r"""Companion coefficients at each of `s_points` (the prefix scheme: frozen at each prefix end
+    $s_i$; the continuous one: at a step's stage times): three arrays of shape `(N, n)`."""
     omega2 = omega**2
     return jax.vmap(lambda s: coefficients(rod, s, omega2))(s_points)
 

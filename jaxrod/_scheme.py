@@ -129,6 +129,16 @@ class AbstractScheme(eqx.Module):
         """
         return dataclasses.replace(self, quadrature=dataclasses.replace(self.quadrature, **changes))
 
+    def for_concrete_run(self):
+        """This scheme as a run whose inputs are all concrete uses it: one that can repeat its
+        spatial stage with `fallback` (the default: unchanged)."""
+        return self
+
+    def fallback(self, spatial):
+        """A scheme to repeat a concrete run's spatial stage with when `spatial` (this scheme's)
+        failed in a way that one avoids, else None (the default: no such way)."""
+        return None
+
     def refined(self):
         """This scheme with twice the panels (automatic refinement), or None if it cannot be."""
         q = self.quadrature

@@ -226,8 +226,9 @@ def simulate(
         else:
             s_j = jnp.asarray(s).astype(dtype)
     if t is None:
-        t_j = jnp.asarray(np.linspace(0.0, settings.t_end, settings.frames), dtype)
-        t_np = np.asarray(t_j)
+        # (NumPy first: under `jit`, even an array made from constants is traced)
+        t_np = np.linspace(0.0, settings.t_end, settings.frames).astype(dtype)
+        t_j = jnp.asarray(t_np, dtype)
     else:
         t_np = _as_points(t, "t", 1)
         if t_np is not None:
@@ -240,7 +241,7 @@ def simulate(
     chunk = None
     if concrete:  # sizes first, before any work (the panel count follows from the shapes alone)
         n_pts, n_t = int(s_j.shape[0]), int(t_j.shape[0])
-        sized = scheme.prepared(scene, s_j, concrete=False)
+        sized = scheme.prepared(scene, s_j, concrete=False).for_concrete_run()
         chunk = check_budget(
             memory_estimate(scene, sized, n_pts, n_t, outputs),
             max_memory,
@@ -252,9 +253,15 @@ def simulate(
 
     auto = getattr(scheme.quadrature, "panels", 0) is None
     scheme = scheme.prepared(scene, s_j, concrete=scene_concrete and s_np is not None)
+    if concrete:
+        scheme = scheme.for_concrete_run()
     refinements, sp, check = 0, None, None
     if concrete and auto:
         scheme, sp, check, refinements = _refine(scene, scheme, s_j, t_j, outputs, amplitude)
+    elif concrete:
+        sp = _spatial(scene, scheme, s_j, outputs, amplitude)
+        if (other := scheme.fallback(sp)) is not None:
+            scheme, sp = other, _spatial(scene, other, s_j, outputs, amplitude)
     res = _run(
         scene,
         scheme,
@@ -299,6 +306,9 @@ def _refine(scene, scheme, s, t, outputs, amplitude):
     refinements = 0
     while True:
         sp, (err_arr, f, direct, finite) = _spatial_checked(scene, scheme, s, t, outputs, amplitude)
+        if (other := scheme.fallback(sp)) is not None:
+            scheme = other  # the same rule, its solve repeated another way
+            continue
         if sp.nodes is None:
             return scheme, sp, None, refinements
         tol = getattr(scheme.quadrature, "tol", None)

@@ -58,6 +58,7 @@ GROUP_SECONDS = {
     "test_modes": 40,
     "test_cli": 40,
     "test_superposition": 35,
+    "test_solver": 35,
 }
 
 

@@ -60,7 +60,8 @@ def test_frames_in_chunks_equal_frames_at_once(name):
     whole = jaxrod.simulate(scene, name)
     est = jaxrod.memory_estimate(
         scene,
-        jaxrod.as_scheme(name).prepared(scene, whole.s, concrete=False),
+        # as `simulate` sizes a concrete run (its solve's interpolant included)
+        jaxrod.as_scheme(name).prepared(scene, whole.s, concrete=False).for_concrete_run(),
         81,
         45,
         jaxrod.OUTPUTS,
