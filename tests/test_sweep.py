@@ -129,6 +129,37 @@ def test_interrupted_sweep_resumes_to_the_same_store(scene_path, swept, tmp_path
     assert got_attrs["fingerprint"] == want_attrs["fingerprint"]
 
 
+def test_the_probe_cells_ride_in_the_first_block_call(scene_path, tmp_path, monkeypatch):
+    """Where the probe cells settle the panels, they do so in the sweep's own first call: a fresh
+    sweep of n blocks calls its compiled cell function n times (the probes fill slots of block
+    0's call), and the block 0 kept from that call is the one a resumed sweep computes alone."""
+    from jaxrod import _chunked
+    from jaxrod.io._sweep_runner import call_size, probe_slots
+
+    spec, scheme = read_scene(scene_path), jaxrod.Prefix()
+    plan = SweepPlan((parse_axis("drive.P=lin:1.0:1.3:6"),), chunk=2)
+    assert probe_slots(plan, scheme) == len(plan.probe_cells()) == 3  # both ends, the centre
+    sizes = []
+    call = _chunked.ChunkedMap.__call__
+    monkeypatch.setattr(
+        _chunked.ChunkedMap,
+        "__call__",
+        lambda self, batch: sizes.append(self.chunk_size) or call(self, batch),
+    )
+    out = str(tmp_path / "p.zarr")
+    report = run_sweep(spec, plan, out, tips=True, progress=False)
+    assert report.complete and report.blocks == 3 and report.rerun == 0
+    assert sizes.count(call_size(plan, scheme)) == 3
+    # the same sweep, stopped before its first block and resumed: block 0 in a call of its own
+    again = str(tmp_path / "q.zarr")
+    assert not run_sweep(spec, plan, again, tips=True, progress=False, max_chunks=0).complete
+    assert run_sweep(spec, plan, again, tips=True, progress=False).complete
+    got, _ = _read(out)
+    want, _ = _read(again)
+    for k in want:
+        assert np.array_equal(got[k], want[k], equal_nan=got[k].dtype.kind == "f"), k
+
+
 def test_cli_sweep_plot_refusals_and_force(scene_path, tmp_path, capsys):
     out = str(tmp_path / "c.zarr")
     png = str(tmp_path / "c.png")
@@ -251,7 +282,7 @@ def test_the_rule_is_the_most_panels_any_probe_needs(scene_path, monkeypatch, ax
     calls = []
     single = _sweep_runner._single_probes
     monkeypatch.setattr(_sweep_runner, "_single_probes", lambda *a: calls.append(1) or single(*a))
-    rule, panels, squarings = _sweep_runner.choose_rule(
+    rule, panels, squarings, _ = _sweep_runner.choose_rule(
         builder, jaxrod.Prefix(), t, 20.0, False, 4, None
     )
     assert bool(calls) == alone

@@ -22,7 +22,7 @@ import numpy as np
 
 from .._stack import member
 from ._sweep_plan import SweepPlan, process_blocks
-from ._sweep_runner import choose_rule, refinable, runner_for, validities
+from ._sweep_runner import call_size, choose_rule, refinable, runner_for, validities
 from ._sweep_scenes import CellBuilder
 from ._sweep_store import SweepStore, sweep_fingerprint
 from ._sweep_values import block_values, store_variables
@@ -125,11 +125,13 @@ def run_sweep(
         kappa_limit=kappa_limit,
         version=jaxrod.__version__,
     )
+    chunk = call_size(plan, scheme)  # a block's cells and room for the probe cells
+    first = None  # block 0's outputs, computed with the probe cells
     if process == 0:
         resume = SweepStore.prepare(out, fingerprint, force=force)
         if not resume:
-            rule, panels, squarings = choose_rule(
-                builder, scheme, t, kappa_limit, tips, int(np.prod(plan.block_shape)), devices
+            rule, panels, squarings, first = choose_rule(
+                builder, scheme, t, kappa_limit, tips, chunk, devices, first=plan.block_cells(0)
             )
             coords = {"xy": (("xy",), np.array(["x", "y"]))}
             if tips:
@@ -171,7 +173,6 @@ def run_sweep(
     steps = max(len(process_blocks(plan.n_blocks, p, processes, done)) for p in range(processes))
     if max_chunks is not None:
         steps = min(steps, max(int(max_chunks), 0))
-    chunk = int(np.prod(plan.block_shape))
     runner = runner_for(rule, t, kappa_limit, tips, chunk, devices)
     bar = _bar(plan, done, False if process != 0 else progress)
     skipped = sum(1 for j in range(plan.n_blocks) if j % processes == process and done[j])
@@ -181,7 +182,10 @@ def run_sweep(
             j = own[step] if step < len(own) else None
             cells = plan.block_cells(j if j is not None else 0)
             scenes, comps, errors = builder.scenes(cells)
-            res = runner.batch((scenes, comps))
+            if j == 0 and first is not None:
+                res, first = first, None
+            else:
+                res = runner.batch((scenes, comps))
             if j is None:  # this process has no block left: it took part in the step only
                 continue
             panels = np.full(len(cells), int(rule.quadrature.panels or 0))

@@ -1,11 +1,13 @@
 """The compiled cell function of a sweep, the rule it runs with, and the host-side refinement.
 
-Panels: chosen once, from concrete runs (with automatic refinement) of the probe cells (the
-corners of the grid and its centre), scene and comparison; a cell whose quadrature estimate
-fails at that count is re-run alone on the host with doubled panels (up to
+Panels: chosen once from the probe cells (the corners of the grid and its centre), scene and
+comparison. Every block call has room for the probes (`probe_slots`); the sweep's first call runs
+them with its first block at the scheme's initial panels, and when every probe is resolved there,
+that is the rule (the first block's outputs are kept). Otherwise each probe is simulated alone
+with automatic refinement, and the most panels any needed is the rule. A cell whose quadrature
+estimate fails at the rule's count is re-run alone on the host with doubled panels (up to
 `MAX_HOST_REFINEMENTS` times), through the same cell function. Prefix scheme: the squarings of
-the exponential are the most any cell needs (a cheap pass over all cells).
-"""
+the exponential are the most any cell needs (a cheap pass over all cells)."""
 
 from __future__ import annotations
 
@@ -20,7 +22,16 @@ from .._chunked import ChunkedMap
 from .._stack import member
 from ._sweep_values import cell_function
 
-__all__ = ["Runner", "runner_for", "choose_rule", "refinable", "validities", "MAX_HOST_REFINEMENTS"]
+__all__ = [
+    "Runner",
+    "runner_for",
+    "choose_rule",
+    "call_size",
+    "probe_slots",
+    "refinable",
+    "validities",
+    "MAX_HOST_REFINEMENTS",
+]
 
 #: Panel doublings tried on the host for a cell the batch's panels do not resolve.
 MAX_HOST_REFINEMENTS = 4
@@ -86,27 +97,44 @@ def refinable(v) -> bool:
     )
 
 
-def choose_rule(builder, scheme, t, kappa_limit, tips=False, chunk=None, devices=None):
-    """(scheme with panels and squarings fixed, panels, squarings) from the probe cells and a pass
-    over every cell (prefix squarings).
+def probe_slots(plan, scheme) -> int:
+    """Members of every compiled block call set aside for the probe cells (the corners and
+    centre of the grid): the sweep's first call runs them together with its first block, so
+    choosing the panels costs no call of its own. None are set aside when the scheme's panels
+    are fixed (nothing is probed)."""
+    if getattr(scheme.quadrature, "panels", 0) is not None:
+        return 0
+    return len(plan.probe_cells())
+
+
+def call_size(plan, scheme) -> int:
+    """The members of one compiled block call: a block's cells and the probe slots."""
+    return int(np.prod(plan.block_shape)) + probe_slots(plan, scheme)
+
+
+def choose_rule(builder, scheme, t, kappa_limit, tips=False, chunk=None, devices=None, first=None):
+    """(scheme with panels and squarings fixed, panels, squarings, first block's outputs) from
+    the probe cells and a pass over every cell (prefix squarings).
 
     The probe cells are first run through the sweep's own compiled cell function (`runner_for`
-    with `tips`, `chunk` and `devices`, in one process) at the scheme's initial panels: when none
-    of them needs more, that is the rule, and the program the sweep runs is the one already
-    compiled. Otherwise (or with several processes) each probe is simulated alone with automatic
-    refinement, and the most panels any needed is the rule.
+    with `tips`, `chunk` and `devices`, in one process) at the scheme's initial panels, in one
+    call with the cells `first` (the sweep's first block) where they fit: when none of the
+    probes needs more panels, that is the rule, the program the sweep runs is the one already
+    compiled, and the last item is the outputs of `first` at that rule (else None). Otherwise
+    (or with several processes) each probe is simulated alone with automatic refinement, and the
+    most panels any needed is the rule.
     """
     squarings = None
     if scheme.name == "prefix" and scheme.solver is None and scheme.squarings is None:
         squarings = _most_squarings(builder)
         scheme = dataclasses.replace(scheme, squarings=squarings)
-    panels = None
+    panels = kept = None
     if getattr(scheme.quadrature, "panels", 0) is None:
-        panels = _batch_probe(builder, scheme, t, kappa_limit, tips, chunk, devices)
+        panels, kept = _batch_probe(builder, scheme, t, kappa_limit, tips, chunk, devices, first)
         if panels is None:
             panels = _single_probes(builder, scheme, t, kappa_limit)
         scheme = scheme.with_quadrature(panels=panels)
-    return scheme, panels, squarings
+    return scheme, panels, squarings, kept
 
 
 def _most_squarings(builder):
@@ -126,25 +154,35 @@ def _most_squarings(builder):
     return k
 
 
-def _batch_probe(builder, scheme, t, kappa_limit, tips, chunk, devices):
-    """The scheme's initial panels if every probe cell (and comparison) is resolved there, or
-    needs no refinement (not finite, huge θ), run through the sweep's cell function; else None."""
+def _batch_probe(builder, scheme, t, kappa_limit, tips, chunk, devices, first):
+    """(the scheme's initial panels, the outputs of the cells `first` or None) if every probe
+    cell (and comparison) is resolved there, or needs no refinement (not finite, huge θ), run
+    through the sweep's cell function together with `first` where the call has room; else
+    (None, None)."""
     if chunk is None or jax.process_count() > 1:
-        return None
+        return None, None
     ref = builder.reference
-    first = scheme.prepared(ref, default_s(ref), concrete=False).quadrature.panels
-    if first is None:
-        return None
-    runner = runner_for(scheme.with_quadrature(panels=first), t, kappa_limit, tips, chunk, devices)
-    probes = builder.plan.probe_cells()
-    size = runner.batch.chunk_size
-    for start in range(0, len(probes), size):
-        scenes, comps, errors = builder.scenes(probes[start : start + size])
+    initial = scheme.prepared(ref, default_s(ref), concrete=False).quadrature.panels
+    if initial is None:
+        return None, None
+    runner = runner_for(
+        scheme.with_quadrature(panels=initial), t, kappa_limit, tips, chunk, devices
+    )
+    probes = np.asarray(builder.plan.probe_cells(), dtype=int)
+    n, size = len(probes), runner.batch.chunk_size
+    extra = None if first is None or n + len(first) > size else np.asarray(first, dtype=int)
+    cells = probes if extra is None else np.concatenate([probes, extra])
+    kept = None
+    for start in range(0, len(cells), size):
+        part = cells[start : start + size]
+        scenes, comps, errors = builder.scenes(part)
         res = runner.batch((scenes, comps))
-        for i, e in enumerate(errors):
-            if e is None and any(refinable(member(v, i)) for v in validities(res)):
-                return None
-    return int(first)
+        for i in range(min(len(part), n - start)):
+            if errors[i] is None and any(refinable(member(v, i)) for v in validities(res)):
+                return None, None
+        if extra is not None:
+            kept = jax.tree.map(lambda x: x[n:] if isinstance(x, np.ndarray) and x.ndim else x, res)
+    return int(initial), kept
 
 
 def _single_probes(builder, scheme, t, kappa_limit):
