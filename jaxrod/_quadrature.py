@@ -139,11 +139,54 @@ def integrate_direction(theta, weights):
     r"""$\sum_j w_j (\cos\theta_j, \sin\theta_j)$ over the last axis: `(..., 2)`.
 
     `weights`: `(nodes,)` (the same for every row) or the shape of `theta`'s trailing axes."""
-    weights = weights[(None,) * (theta.ndim - weights.ndim)]
     return jnp.stack(
-        [jnp.sum(weights * jnp.cos(theta), axis=-1), jnp.sum(weights * jnp.sin(theta), axis=-1)],
+        [weighted_sum(weights, f(theta), 1) for f in (jnp.cos, jnp.sin)],
         axis=-1,
     )
+
+
+#: Up to this many terms, `weighted_sum` adds the terms one by one.
+_UNROLLED_TERMS = 64
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(2,))
+def weighted_sum(w, v, axes: int):
+    r"""$\sum_j w_j v_{\ldots j}$ over the last `axes` (1 or 2) axes of `v`; `w` has the shape
+    of those axes, or of more of `v`'s trailing axes (then broadcast over the leading ones).
+
+    A few terms are added one by one (strided slices, one fused elementwise loop): XLA:CPU
+    reduces a short minor axis far more slowly (measured: a weighted sum over 3 nodes of a
+    `(9, 602, 1, 3)` array cost as much as the cos of its 16,254 entries; one by one, a fifth
+    of that). Many terms: `jnp.sum`. Derivatives (a custom JVP, the same values): the tangent
+    is the `jnp.sum` form, whose transpose is a broadcast product (the slices' transposes would
+    be one padded copy of the whole array per term).
+    """
+    shape = v.shape[v.ndim - axes :]
+    w = w[(None,) * (v.ndim - w.ndim)]
+    if int(np.prod(shape)) > _UNROLLED_TERMS:
+        return jnp.sum(w * v, axis=tuple(range(-axes, 0)))
+    out = None
+    for idx in np.ndindex(*shape):
+        term = w[(..., *idx)] * v[(..., *idx)]
+        out = term if out is None else out + term
+    return out
+
+
+def _weighted_sum_jvp(axes, primals, tangents):
+    w, v = primals
+    dw, dv = tangents
+    axis = tuple(range(-axes, 0))
+    lead = (None,) * (v.ndim - w.ndim)
+    out = weighted_sum(w, v, axes)
+    tangent = jnp.zeros_like(out)
+    if type(dv) is not jax.custom_derivatives.SymbolicZero:
+        tangent = tangent + jnp.sum(w[lead] * dv, axis=axis)
+    if type(dw) is not jax.custom_derivatives.SymbolicZero:
+        tangent = tangent + jnp.sum(dw[lead] * v, axis=axis)
+    return out, tangent
+
+
+weighted_sum.defjvp(_weighted_sum_jvp, symbolic_zeros=True)
 
 
 def kronrod_error(gauss_cos_sin, theta_extra, width, nodes: int):
@@ -161,8 +204,8 @@ def kronrod_error(gauss_cos_sin, theta_extra, width, nodes: int):
     _, wg = gauss_legendre_unit(nodes)
     _, wkg, wke = kronrod_unit(nodes)
     dtype = theta_extra.dtype
-    w = jnp.asarray(wkg - wg, dtype)[(None,) * (theta_extra.ndim - 1)]
-    dg = jnp.stack([jnp.sum(w * v, axis=-1) for v in gauss_cos_sin], axis=-1)
+    w = jnp.asarray(wkg - wg, dtype)
+    dg = jnp.stack([weighted_sum(w, v, 1) for v in gauss_cos_sin], axis=-1)
     d = dg + integrate_direction(theta_extra, jnp.asarray(wke, dtype))
     return width * jnp.sqrt(jnp.sum(d**2, axis=-1))
 
@@ -259,8 +302,7 @@ class PanelLayout(eqx.Module):
         """`(..., G)` values at the Gauss nodes -> `(..., O)` weighted sums."""
         o, p, k = self.weights.shape
         v = v.reshape(v.shape[:-1] + (o, p, k))
-        w = self.weights[(None,) * (v.ndim - 3)]
-        out = jnp.sum(jnp.sum(w * v, axis=-1), axis=-1)
+        out = weighted_sum(self.weights, v, 2)
         return jnp.cumsum(out, axis=-1) if self.cumulative else out
 
     def error(self, theta_gauss, theta_kronrod):
