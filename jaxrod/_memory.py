@@ -14,7 +14,7 @@ import dataclasses
 import math
 import os
 
-from ._quadrature import GaussPanels
+from ._quadrature import _UNROLLED_TERMS, GaussPanels
 
 #: Temporaries XLA keeps beside the arrays a formula counts (copies, fused intermediates).
 OVERHEAD = 2.0
@@ -114,6 +114,11 @@ def memory_estimate(scene, scheme, n_points: int, n_frames: int, outputs) -> Mem
         )
         reduced = np_
     per_frame = 3 * g * word + 2 * reduced * word if need_r else 0.0
+    if scheme.name == "continuous" and need_r and p * k <= _UNROLLED_TERMS:
+        # θ at the nodes, with cos, sin and the panels' short weighted sums fused into its use
+        # (XLA's own accounting, measured: the prefix scheme's layout still keeps about 2.6 node
+        # arrays per frame, which the general figure covers)
+        per_frame = g * word + 2 * reduced * word
     out = 0.0
     if "r" in outputs:
         out += N * 2 * word
