@@ -19,7 +19,7 @@ import numpy as np
 
 from .._batch import default_s, most_squarings, squarings_needed
 from .._chunked import ChunkedMap
-from .._stack import member
+from .._stack import member, take
 from ._sweep_values import cell_function
 
 __all__ = [
@@ -181,7 +181,7 @@ def _batch_probe(builder, scheme, t, kappa_limit, tips, chunk, devices, first):
             if errors[i] is None and any(refinable(member(v, i)) for v in validities(res)):
                 return None, None
         if extra is not None:
-            kept = jax.tree.map(lambda x: x[n:] if isinstance(x, np.ndarray) and x.ndim else x, res)
+            kept = take(res, np.arange(n, len(part)))
     return int(initial), kept
 
 
