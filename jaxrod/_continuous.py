@@ -128,6 +128,9 @@ class Continuous(AbstractScheme):
             return dataclasses.replace(self, quadrature=GaussPanels(q.nodes, panels, q.tol))
         return self
 
+    def prepared_key(self, s, *, concrete):
+        return int(s.shape[0])  # the panels follow from the number of points alone
+
     def for_concrete_run(self):
         """As a run whose every input is concrete uses it: the `"auto"` interpolant budget (it
         can fall back) and the default Dopri8 unrolled (nothing differentiates the run)."""

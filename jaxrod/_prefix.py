@@ -79,6 +79,10 @@ class Prefix(AbstractScheme):
                 f"{self.squarings!r}."
             )
 
+    def prepared_key(self, s, *, concrete):
+        # (the squarings of a concrete run with the default exponential read the scene)
+        return None if concrete and self.solver is None and self.squarings is None else ()
+
     def prepared(self, scene, s, *, concrete):
         out = self
         q = self.quadrature

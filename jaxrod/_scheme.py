@@ -107,6 +107,12 @@ class AbstractScheme(eqx.Module):
         jitted evaluation): e.g. the initial panel count."""
         raise NotImplementedError
 
+    def prepared_key(self, s, *, concrete: bool):
+        """A hashable key such that `prepared(scene, s, concrete=concrete)` is a function of this
+        scheme and the key alone (then `derived_for_run` keeps it for later calls), or None when
+        it reads the scene's data (the default)."""
+        return None
+
     def evaluate(self, scene, s, t, *, outputs, amplitude, time=None) -> Evaluation:
         """Both stages at once (pure, jittable): `frames(spatial(...), t, ...)`."""
         sp = self.spatial(scene, s, outputs=outputs, amplitude=amplitude)
@@ -262,3 +268,36 @@ def _angles_bounded(sp, t):
     phases_ok = jnp.all(jnp.isfinite(_drive.phases(t, sp.omega_modes)))
     ok = _drive.far_below_overflow(bound_t, t.dtype) & _drive.far_below_overflow(bound_k, t.dtype)
     return ok & phases_ok
+
+
+#: Schemes derived from a call's scheme (`prepared`, `for_concrete_run`), kept for later calls with
+#: an equal scheme: building an equinox module costs 0.1-0.3 ms, a tenth of a warm run.
+_DERIVED: dict = {}
+_DERIVED_MAX = 64
+
+
+def _memo(key, make):
+    try:
+        hit = _DERIVED.get(key)
+    except TypeError:  # a scheme with array fields is not hashable: built anew
+        return make()
+    if hit is None:
+        hit = make()
+        while len(_DERIVED) >= _DERIVED_MAX:
+            _DERIVED.pop(next(iter(_DERIVED)))
+        _DERIVED[key] = hit
+    return hit
+
+
+def derived_for_run(scheme, scene, s, *, concrete: bool, concrete_run: bool):
+    """`scheme.prepared(scene, s, concrete=concrete)`, then `.for_concrete_run()` when
+    `concrete_run`; kept for later calls where `scheme.prepared_key` says the result depends on
+    the scheme and the key alone (host side)."""
+    key = scheme.prepared_key(s, concrete=concrete)
+    if key is None:
+        out = scheme.prepared(scene, s, concrete=concrete)
+    else:
+        out = _memo((scheme, "prepared", key), lambda: scheme.prepared(scene, s, concrete=concrete))
+    if concrete_run:
+        out = _memo((out, "concrete_run"), out.for_concrete_run)
+    return out

@@ -30,7 +30,13 @@ from ._options import (
 from ._profiles import _is_concrete
 from ._programs import stored_jit
 from ._scene import Scene, check_structure
-from ._scheme import AbstractScheme, frames, outputs_finite, quadrature_check
+from ._scheme import (
+    AbstractScheme,
+    derived_for_run,
+    frames,
+    outputs_finite,
+    quadrature_check,
+)
 from ._validity import SimulationError, Validity
 
 #: Refinement stops after this many doublings of the panels.
@@ -241,7 +247,7 @@ def simulate(
     chunk = None
     if concrete:  # sizes first, before any work (the panel count follows from the shapes alone)
         n_pts, n_t = int(s_j.shape[0]), int(t_j.shape[0])
-        sized = scheme.prepared(scene, s_j, concrete=False).for_concrete_run()
+        sized = derived_for_run(scheme, scene, s_j, concrete=False, concrete_run=True)
         chunk = check_budget(
             memory_estimate(scene, sized, n_pts, n_t, outputs),
             max_memory,
@@ -252,9 +258,9 @@ def simulate(
         check_structure(scene, s_np)
 
     auto = getattr(scheme.quadrature, "panels", 0) is None
-    scheme = scheme.prepared(scene, s_j, concrete=scene_concrete and s_np is not None)
-    if concrete:
-        scheme = scheme.for_concrete_run()
+    scheme = derived_for_run(
+        scheme, scene, s_j, concrete=scene_concrete and s_np is not None, concrete_run=concrete
+    )
     refinements, sp, check = 0, None, None
     if concrete and auto:
         scheme, sp, check, refinements = _refine(scene, scheme, s_j, t_j, outputs, amplitude)
