@@ -4,7 +4,9 @@ Every time comes with its error against the independent reference (benchmarks/re
 
 1. the cos/sin limit: a jitted cos and sin of a 368 x 601 array (the least any method of this kind
    must do: one cos/sin pair per output point); the seed scenes at 601 x 368 in both schemes as a
-   multiple of it (targets: continuous <= 2x, prefix <= 4x, at error <= 1e-12 L);
+   multiple of it (targets: continuous <= 2x, prefix <= 4x, at error <= 1e-12 L); and the seed
+   scene's two default runs against the limit side by side, in 7 rounds (`paired`: the ratio of
+   each round and their median, since the limit itself drifts by 20-40 % within minutes here);
 2. the seed's A.1 algorithm, timed in the same run (4 frames, extrapolated to 368: its cost per
    frame is constant), against both schemes (targets: prefix >= 3,000x, continuous >= 10,000x);
 3. 10x the frames (3,680) against 368 (target: <= 4x the time);
@@ -91,6 +93,49 @@ def scene_rows(limit, names, repeats):
     return rows
 
 
+def paired_rows(rounds=7, repeats=10):
+    """The seed scene's default runs against the cos/sin limit, measured in turn in `rounds`
+    rounds (limit, continuous, prefix; each a median of `repeats` warm calls): the ratio of each
+    round, and their median. On a shared machine the limit itself moves by 20-40 % within minutes,
+    so a ratio of two numbers taken minutes apart is mostly that drift; one taken side by side
+    is not."""
+    spec = scenes.get("appendix_literal")
+    sc = _bench.to_jaxrod(spec)
+    x = jnp.asarray(np.random.default_rng(0).uniform(-3, 3, (368, 601)))
+    f = jax.jit(lambda x: (jnp.cos(x), jnp.sin(x)))
+    schemes = ("continuous", "prefix")
+    ratios = {k: [] for k in schemes}
+    times = {k: [] for k in ("limit", *schemes)}
+    for scheme in schemes:  # compiled before the rounds
+        jaxrod.simulate(sc, scheme, throw=False)
+    for _ in range(rounds):
+        limit = warm_ms(lambda: f(x), 2 * repeats).warm
+        times["limit"].append(limit)
+        for scheme in schemes:
+            tm = warm_ms(lambda scheme=scheme: jaxrod.simulate(sc, scheme, throw=False), repeats)
+            times[scheme].append(tm.warm)
+            ratios[scheme].append(tm.warm / limit)
+    rows = []
+    for scheme in schemes:
+        r = ratios[scheme]
+        rows.append(
+            dict(
+                part="paired",
+                scheme=scheme,
+                rounds=rounds,
+                median_ratio=float(np.median(r)),
+                min_ratio=float(np.min(r)),
+                max_ratio=float(np.max(r)),
+                median_s=float(np.median(times[scheme])),
+                limit_median_s=float(np.median(times["limit"])),
+                limit_range_s=[float(np.min(times["limit"])), float(np.max(times["limit"]))],
+                target="<= 2x" if scheme == "continuous" else "<= 4x",
+            )
+        )
+        print(rows[-1], flush=True)
+    return rows
+
+
 def seed_rows(scene_records):
     """The seed's algorithm on the scene both schemes resolve, against jaxrod's default times."""
     spec = scenes.get("appendix_literal")
@@ -99,7 +144,7 @@ def seed_rows(scene_records):
     seed_s = out["seconds_per_frame"] * spec.frames
     rows = []
     for rec in scene_records:
-        if rec["scene"] == "appendix_literal" and rec["setting"].startswith("default"):
+        if rec.get("scene") == "appendix_literal" and rec["setting"].startswith("default"):
             rows.append(
                 dict(
                     part="seed",
@@ -314,6 +359,29 @@ def write(records, limit, elapsed):
     )
     for part, headers, keys in (
         (
+            "paired",
+            [
+                "scheme",
+                "rounds",
+                "median ratio",
+                "min",
+                "max",
+                "median s",
+                "limit median s",
+                "target",
+            ],
+            [
+                "scheme",
+                "rounds",
+                "median_ratio",
+                "min_ratio",
+                "max_ratio",
+                "median_s",
+                "limit_median_s",
+                "target",
+            ],
+        ),
+        (
             "seed",
             ["scheme", "seed s", "jaxrod s", "speed-up"],
             ["scheme", "seed_s", "jaxrod_s", "speedup"],
@@ -374,6 +442,7 @@ def main(argv=None):
     limit = cos_sin_limit()
     names = SCENES[:2] if args.quick else SCENES
     records = scene_rows(limit, names, repeats)
+    records += paired_rows(rounds=3 if args.quick else 7)
     if not args.quick:
         records += seed_rows(records)
     records += frames_rows(repeats)
