@@ -358,7 +358,8 @@ def _proven(rod, L) -> bool:
     if rod.stiffness is not None:
         profiles.append(rod.stiffness)
     for p in profiles:
-        bounds = p.range_on(L)
+        # (a profile put in place by `eqx.tree_at` may be any callable module)
+        bounds = p.range_on(L) if isinstance(p, AbstractProfile) else None
         if bounds is None:
             return False
         lo, hi = bounds

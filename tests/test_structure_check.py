@@ -108,3 +108,17 @@ def test_points_outside_the_rod_are_sampled(monkeypatch):
     monkeypatch.setattr(_scene, "_structure_values", lambda *a: calls.append(1) or real(*a))
     jaxrod.check_structure(scene, np.array([0.0, 1.0, 2.5]))
     assert calls == [1]
+
+
+def test_a_profile_put_in_place_by_tree_at_is_sampled():
+    # `eqx.tree_at` can put any callable module where a profile was: it has no range, so it is
+    # sampled (and a bad one named), never an AttributeError
+    import equinox as eqx
+
+    class Dip(eqx.Module):
+        def __call__(self, s):
+            return 1.0 - s
+
+    scene = eqx.tree_at(lambda c: c.rod.radius, _rod(1.0), Dip())
+    with pytest.raises(ValueError, match="radius"):
+        jaxrod.check_structure(scene)
