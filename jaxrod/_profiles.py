@@ -9,29 +9,17 @@ from __future__ import annotations
 
 import abc
 import dataclasses
-import math
 from collections.abc import Callable
 from typing import Any, ClassVar, NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 
 def _is_concrete(x) -> bool:
     return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(x))
-
-
-def _host(x) -> float:
-    return float(np.asarray(x))
-
-
-def _widened(lo, hi, size, dtype):
-    """`(lo, hi)` widened by 64 roundings of a value of magnitude `size` (a NaN stays NaN)."""
-    pad = 64 * float(jnp.finfo(dtype).eps) * size
-    return lo - pad, hi + pad
 
 
 def _scalar(x, name: str) -> Array:
@@ -83,12 +71,6 @@ class AbstractProfile(eqx.Module):
         """The profile times `factor` (a family stays in its family)."""
         return Scaled(self, jnp.asarray(factor, dtype=jnp.result_type(float)))
 
-    def range_on(self, length: float) -> tuple[float, float] | None:
-        """`(lo, hi)`: bounds of the profile on $[0, L]$ from its closed form (host side, concrete
-        parameters), widened by far more than the rounding of its evaluation; None when the
-        family gives none (then only sampling can check it)."""
-        return None
-
 
 def profile_fields(cls) -> tuple[FieldInfo, ...]:
     """The parameters of a profile family (a class or an instance), in constructor order."""
@@ -123,10 +105,6 @@ class Constant(AbstractProfile):
     def scaled(self, factor):
         return Constant(self.value * factor)
 
-    def range_on(self, length):
-        v = _host(self.value)
-        return v, v
-
 
 class Exponential(AbstractProfile):
     r"""$f(s) = \text{scale}\,e^{\text{rate}\cdot s} + \text{offset}$ (e.g. $R = 10e^{-2.8s}$)."""
@@ -147,16 +125,6 @@ class Exponential(AbstractProfile):
 
     def scaled(self, factor):
         return Exponential(self.scale * factor, self.rate, self.offset * factor)
-
-    def range_on(self, length):
-        # monotone in s: the extremes are at the ends
-        scale, rate, offset = _host(self.scale), _host(self.rate), _host(self.offset)
-        if not math.isfinite(rate):
-            return None
-        with np.errstate(over="ignore", invalid="ignore"):
-            ends = (scale + offset, scale * float(np.exp(rate * length)) + offset)
-            size = abs(scale) * max(1.0, float(np.exp(rate * length))) + abs(offset)
-        return _widened(min(ends), max(ends), size, self.scale.dtype)
 
 
 class Sinusoidal(AbstractProfile):
@@ -183,14 +151,6 @@ class Sinusoidal(AbstractProfile):
 
     def scaled(self, factor):
         return Sinusoidal(self.amplitude * factor, self.frequency, self.phase, self.offset)
-
-    def range_on(self, length):
-        # amplitude (sin + offset) with sin in [-1, 1] (whatever the frequency and phase)
-        a, o = _host(self.amplitude), _host(self.offset)
-        if not (math.isfinite(_host(self.frequency)) and math.isfinite(_host(self.phase))):
-            return None
-        ends = (a * (o - 1.0), a * (o + 1.0))
-        return _widened(min(ends), max(ends), abs(a) * (abs(o) + 1.0), self.amplitude.dtype)
 
 
 class Gaussian(AbstractProfile):

@@ -350,32 +350,12 @@ def _structure_values(rod, grid):
     return out
 
 
-def _proven(rod, L) -> bool:
-    """R, rho (and B, when given) positive and finite on all of [0, L] from their families'
-    closed-form ranges (`range_on`): then no sample is needed. False when a profile has no such
-    range or its range does not prove it (then the samples decide, and name the point)."""
-    profiles = [rod.radius, rod.density]
-    if rod.stiffness is not None:
-        profiles.append(rod.stiffness)
-    for p in profiles:
-        # (a profile put in place by `eqx.tree_at` may be any callable module)
-        bounds = p.range_on(L) if isinstance(p, AbstractProfile) else None
-        if bounds is None:
-            return False
-        lo, hi = bounds
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo > 0):
-            return False
-    return True
-
-
 def check_structure(scene: Scene, s=None) -> None:
     r"""The one rod-wide check (host side, concrete scenes): $L$, $E$, $P$ positive and finite, and
     $R$, $\rho$, $B$ positive and finite on $[0, L]$ — sampled on 513 points and at `s`.
 
-    (Where every profile's family bounds it in closed form on $[0, L]$ (`range_on`: constant,
-    exponential, sinusoidal) and the bounds prove it, nothing is sampled. Otherwise sampling is
-    all a Python function allows; the scene reader proves positivity of expression profiles, and
-    every simulation reports the minimum over the points it evaluated.)
+    (Sampling is all a Python function allows; the scene reader proves positivity of expression
+    profiles, and every simulation reports the minimum over the points it evaluated.)
 
     Raises:
         ValueError: naming the parameter, the point and the value.
@@ -390,9 +370,6 @@ def check_structure(scene: Scene, s=None) -> None:
         if not (math.isfinite(v) and v > 0):
             raise ValueError(f"`{name}` must be positive and finite, got {v!r}.")
     L = float(rod.length)
-    s_inside = s is None or (np.size(s) == 0 or (np.min(s) >= 0 and np.max(s) <= L))
-    if s_inside and _proven(rod, L):
-        return
     grid = np.linspace(0.0, L, CHECK_POINTS)
     if s is not None:
         grid = np.unique(np.concatenate([grid, np.asarray(s, float)]))
