@@ -101,15 +101,13 @@ def paired_rows(rounds=7, repeats=10):
     is not."""
     spec = scenes.get("appendix_literal")
     sc = _bench.to_jaxrod(spec)
-    x = jnp.asarray(np.random.default_rng(0).uniform(-3, 3, (368, 601)))
-    f = jax.jit(lambda x: (jnp.cos(x), jnp.sin(x)))
     schemes = ("continuous", "prefix")
     ratios = {k: [] for k in schemes}
     times = {k: [] for k in ("limit", *schemes)}
     for scheme in schemes:  # compiled before the rounds
         jaxrod.simulate(sc, scheme, throw=False)
     for _ in range(rounds):
-        limit = warm_ms(lambda: f(x), 2 * repeats).warm
+        limit = cos_sin_limit(2 * repeats)
         times["limit"].append(limit)
         for scheme in schemes:
             tm = warm_ms(lambda scheme=scheme: jaxrod.simulate(sc, scheme, throw=False), repeats)
