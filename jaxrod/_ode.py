@@ -22,6 +22,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ._expm import _MAX_SQUARINGS, _companion_norm, companion_expm
+
 
 def coefficients(rod, s, omega2):
     r"""$(c_0, c_2, c_3)$ of the companion matrix at scalar `s`, for each $\omega^2$ in `omega2`."""
@@ -144,11 +146,6 @@ def frozen_operator(rod, omega, s_points):
     return jax.vmap(lambda s: coefficients(rod, s, omega2))(s_points)
 
 
-_TAYLOR_DEGREE = 12
-_MAX_SQUARINGS = 24
-_FIRST_SQUARINGS = 4
-
-
 def balanced_companion(c0, c2, c3, length):
     r"""The balanced operator $\tilde A = D^{-1} A D$, $D = \mathrm{diag}(1, \mu, \mu^2, \mu^3)$.
 
@@ -164,88 +161,6 @@ def balanced_companion(c0, c2, c3, length):
         jnp.maximum(jnp.abs(c3), 1.0 / length),
     )
     return mu, c0 / mu**3, -c2 / mu, -c3
-
-
-def _companion_norm(mu, a30, a32, a33):
-    """The 1-norm (largest column sum) of the balanced companion matrix."""
-    return jnp.maximum(
-        jnp.maximum(jnp.abs(a30), mu), jnp.maximum(mu + jnp.abs(a32), mu + jnp.abs(a33))
-    )
-
-
-def _mm(a, b):
-    """Product of 4x4 matrices stored as nested lists of arrays (structure of arrays).
-
-    Batched tiny matmuls run an order of magnitude faster unrolled into elementwise arithmetic
-    (which XLA fuses) than as batched dots.
-    """
-    return [[sum(a[i][j] * b[j][k] for j in range(4)) for k in range(4)] for i in range(4)]
-
-
-def companion_expm(mu, a30, a32, a33, sigma, squarings=_MAX_SQUARINGS):
-    r"""$\exp(\tilde A\sigma)$ of balanced companion matrices, batched, as a 4x4 nested list.
-
-    Each matrix is scaled by $2^{-k}$ with its own $k$ so that $\|\tilde A\sigma 2^{-k}\|_1
-    \le 1/4$; the degree-12 Taylor polynomial is then accurate to $0.25^{13}/13! \approx
-    10^{-18}$, and $k$ squarings restore it. The Taylor steps use the companion structure (one
-    dense row). There are no branches to evaluate under `vmap`, and it is plain differentiable
-    `jnp` (the integer $k$ carries no gradient). A norm beyond $2^{\text{squarings}}/4$ (growth
-    $\gg e^{700}$ at the default) gives NaN: the result would overflow anyway.
-
-    Args:
-        mu, a30, a32, a33: the balanced operator (`balanced_companion`), broadcastable.
-        sigma: the positions, broadcastable with them.
-        squarings: the static number of (masked) squarings: at least the largest $k$. Those
-            past the largest $k$ of the batch are skipped at run time (what a traced call, whose
-            $k$ is not known when it is compiled, saves forward and backward).
-
-    Returns:
-        `e[i][j]`, arrays of the broadcast shape.
-    """
-    shape = jnp.broadcast_shapes(*(jnp.shape(x) for x in (mu, a30, a32, a33, sigma)))
-    x01, x30, x32, x33 = (jnp.broadcast_to(v * sigma, shape) for v in (mu, a30, a32, a33))
-    norm = _companion_norm(x01, x30, x32, x33)
-    k = jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 0.25))
-    k = jax.lax.stop_gradient(jnp.clip(k, 0, squarings))
-    scale = 2.0**-k
-    x01, x30, x32, x33 = (v * scale for v in (x01, x30, x32, x33))
-    one, zero = jnp.ones(shape, x01.dtype), jnp.zeros(shape, x01.dtype)
-    eye = [[one if i == j else zero for j in range(4)] for i in range(4)]
-    e = eye
-    for j in range(_TAYLOR_DEGREE, 0, -1):
-        xe = [
-            [x01 * e[1][c] for c in range(4)],
-            [x01 * e[2][c] for c in range(4)],
-            [x01 * e[3][c] for c in range(4)],
-            [x30 * e[0][c] + x32 * e[2][c] + x33 * e[3][c] for c in range(4)],
-        ]
-        e = [[eye[r][c] + xe[r][c] / j for c in range(4)] for r in range(4)]
-
-    # the masked squarings as a loop (compiled once, not unrolled: an unrolled 4x4 product per
-    # squaring makes a program XLA takes minutes to compile)
-    def square(i, flat):
-        m = [[flat[4 * r + c] for c in range(4)] for r in range(4)]
-        sq = _mm(m, m)
-        return jnp.stack([jnp.where(i < k, sq[r][c], m[r][c]) for r in range(4) for c in range(4)])
-
-    flat = jnp.stack([e[r][c] for r in range(4) for c in range(4)])
-    if squarings:
-        # Squarings past the most any entry needs are skipped (a scalar `cond`, forward and
-        # backward; under `vmap` the predicate is batched and both branches run, masked)
-        most = jnp.max(k)
-
-        def step(i, flat):
-            return jax.lax.cond(i < most, square, lambda i, flat: flat, i, flat)
-
-        # (the first few one by one; the rest, rarely needed, as one checkpointed `cond`, so
-        # that a gradient neither stores nor replays them when they are skipped)
-        first = min(squarings, _FIRST_SQUARINGS)
-        flat = jax.lax.fori_loop(0, first, step, flat)
-        if squarings > first:
-            rest = jax.checkpoint(lambda f: jax.lax.fori_loop(first, squarings, step, f))
-            flat = jax.lax.cond(most > first, rest, lambda f: f, flat)
-    too_big = norm > 0.25 * 2.0**squarings
-    return [[jnp.where(too_big, jnp.nan, flat[4 * r + c]) for c in range(4)] for r in range(4)]
 
 
 def unbalance(e, mu):

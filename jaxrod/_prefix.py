@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _drive, _ode, _quadrature
+from . import _drive, _expm, _ode, _quadrature
 from ._options import amplitude_factor, default_tolerances
 from ._programs import stored_jit
 from ._quadrature import GaussPanels
@@ -270,8 +270,8 @@ def _power(m, n: int):
     base = m
     while n:
         if n & 1:
-            result = base if result is None else _ode._mm(result, base)
+            result = base if result is None else _expm._mm(result, base)
         n >>= 1
         if n:
-            base = _ode._mm(base, base)
+            base = _expm._mm(base, base)
     return result

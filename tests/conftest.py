@@ -54,6 +54,7 @@ GROUP_SECONDS = {
     "test_quadrature": 50,
     "test_vmap": 50,
     "test_fuzz": 45,
+    "test_expm": 45,
     "test_fitting_stiff": 43,
     "test_modes": 40,
     "test_cli": 40,
