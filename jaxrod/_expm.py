@@ -252,8 +252,20 @@ batching.primitive_batchers[_frechet_p] = _frechet_batch
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(5,))
 def _scaled_expm(x01, x30, x32, x33, k, squarings):
-    r"""$\exp(X)^{2^k}$ (masked per entry) of the scaled companion matrices: 16 arrays."""
-    e = _squarings([_taylor((x01, x30, x32, x33))], k, squarings)[0]
+    r"""$\exp(X)^{2^k}$ (masked per entry) of the scaled companion matrices: 16 arrays.
+
+    The squarings are a loop that stops at the largest $k$ (a `while_loop`: it is never
+    differentiated, the rules below give the derivatives), so `squarings` only bounds $k$; the
+    values do not depend on it."""
+    e = _taylor((x01, x30, x32, x33))
+    most = jnp.max(k)
+
+    def square(carry):
+        i, m = carry
+        sq = _mm(m, m)
+        return i + 1, [[jnp.where(i < k, sq[r][c], m[r][c]) for c in range(4)] for r in range(4)]
+
+    _, e = jax.lax.while_loop(lambda c: c[0] < most, square, (jnp.zeros((), k.dtype), e))
     return tuple(e[r][c] for r in range(4) for c in range(4))
 
 

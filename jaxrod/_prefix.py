@@ -8,7 +8,6 @@ coefficients, so it is solved exactly: $\Phi_i(\sigma) = \exp(A_i\sigma)$, vmapp
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import ClassVar
 
 import equinox as eqx
@@ -33,8 +32,9 @@ class Prefix(AbstractScheme):
             and squaring Taylor expm, using $\Phi(a+b) = \Phi(a)\Phi(b)$ across panels). A diffrax
             solver instead integrates each frozen prefix (a cross-check; slower).
         stepsize_controller, adjoint, max_steps: for a diffrax `solver` only.
-        squarings: the number of squarings of the exponential (static); `None`: chosen from the
-            data when it is concrete, else the maximum (24).
+        squarings: the most squarings of the exponential (static; `None`: 24). Each run makes
+            the squarings its largest matrix needs and no more (a loop that stops there), so this
+            only bounds them: a norm that would need more gives NaN.
         time: how frames are evaluated (default `jaxrod.Auto()`: spectral where the drive is
             periodic and that is cheaper, else `jaxrod.Direct()`).
 
@@ -80,8 +80,7 @@ class Prefix(AbstractScheme):
             )
 
     def prepared_key(self, s, *, concrete):
-        # (the squarings of a concrete run with the default exponential read the scene)
-        return None if concrete and self.solver is None and self.squarings is None else ()
+        return ()
 
     def prepared(self, scene, s, *, concrete):
         out = self
@@ -89,11 +88,8 @@ class Prefix(AbstractScheme):
         if q.panels is None:
             out = dataclasses.replace(out, quadrature=GaussPanels(q.nodes, 2, q.tol))
         if self.solver is None and self.squarings is None:
-            k = _ode._MAX_SQUARINGS
-            if concrete:
-                k = float(_squarings_jit(scene, s))
-                k = int(k) if math.isfinite(k) else _ode._MAX_SQUARINGS
-            out = dataclasses.replace(out, squarings=k)
+            # (not read from the scene: the exponential stops at the squarings it needs)
+            out = dataclasses.replace(out, squarings=_ode._MAX_SQUARINGS)
         return out
 
     def propagator(self, rod, omega, prefixes, sigma):

@@ -52,15 +52,25 @@ def test_a_kept_scheme_equals_the_one_built():
 
 
 def test_the_prefix_squarings_of_each_scene_are_its_own():
-    # a concrete prefix run reads its squarings from the scene: never from an earlier scene's run
+    # one kept prefix scheme serves scenes whose exponentials need different squarings (the loop
+    # stops at each run's own largest k): each run equals a run with exactly the count its scene
+    # needs (`squarings_needed`, what concrete runs used to read from the scene), to the bit
+    from jaxrod import _batch
+
     s = jnp.linspace(0.0, 2.0, 41)
+    t = np.linspace(0.0, 3.0, 5)
     scheme = jaxrod.Prefix()
-    found = []
+    needs = []
     for scene in (_scene(E=40.0, m=2.0), _scene(E=0.05, m=9.0), _scene(E=40.0, m=2.0)):
         got = derived_for_run(scheme, scene, s, concrete=True, concrete_run=True)
-        assert got == scheme.prepared(scene, s, concrete=True)
-        found.append(got.squarings)
-    assert found[0] == found[2] and found[1] > found[0], found
+        assert got == scheme.prepared(scene, s, concrete=True).for_concrete_run()
+        k = int(_batch.squarings_needed(scene, s))
+        needs.append(k)
+        r = jaxrod.simulate(scene, scheme, s=np.asarray(s), t=t).r
+        own = jaxrod.simulate(scene, jaxrod.Prefix(squarings=k), s=np.asarray(s), t=t).r
+        np.testing.assert_array_equal(np.asarray(r), np.asarray(own))
+        assert np.all(np.isfinite(np.asarray(r)))
+    assert needs[0] == needs[2] and needs[1] > needs[0] + 2, needs
 
 
 def test_an_unhashable_scheme_is_built_each_time_and_simulates():

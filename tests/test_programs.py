@@ -97,9 +97,9 @@ def test_traced_calls_and_foreign_code_are_never_stored(store):
     n = len(s.blobs)
     fixed = jaxrod.Prefix(quadrature=jaxrod.GaussPanels(8, 2))
     res = jaxrod.simulate(foreign, fixed)
-    # what takes the scene (the structure check, the squarings, the spatial stage) runs unstored;
-    # the frames take the spatial stage's arrays only, and are stored
-    assert _programs.STATS["unstored"] - before["unstored"] >= 3
+    # what takes the scene (the structure check, the spatial stage) runs unstored; the frames take
+    # the spatial stage's arrays only, and are stored
+    assert _programs.STATS["unstored"] - before["unstored"] >= 2
     assert len(s.blobs) - n == 1
     _programs.install_store(None)
     _same(jaxrod.simulate(foreign, fixed), res)
