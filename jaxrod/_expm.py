@@ -290,9 +290,9 @@ def companion_expm(mu, a30, a32, a33, sigma, squarings=_MAX_SQUARINGS):
     Args:
         mu, a30, a32, a33: the balanced operator (`balanced_companion`), broadcastable.
         sigma: the positions, broadcastable with them.
-        squarings: the static number of (masked) squarings: at least the largest $k$. Those
-            past the largest $k$ of the batch are skipped at run time (what a traced call, whose
-            $k$ is not known when it is compiled, saves forward and backward).
+        squarings: the most squarings (static), at least the largest $k$. The loop stops at the
+            largest $k$ of the batch at run time, forward and backward (a traced call's $k$ is
+            not known when it is compiled).
 
     Returns:
         `e[i][j]`, arrays of the broadcast shape.
