@@ -74,53 +74,38 @@ def _eye(shape, dtype):
     return [[one if i == j else zero for j in range(4)] for i in range(4)]
 
 
-def _flat(mats):
-    return jnp.stack([m[r][c] for m in mats for r in range(4) for c in range(4)])
-
-
-def _nested(flat, count):
-    return [[[flat[16 * b + 4 * r + c] for c in range(4)] for r in range(4)] for b in range(count)]
-
-
-def _squarings(mats, k, squarings):
-    r"""`mats = [P]` or `[P, D]` after $k$ (per entry, masked) squarings of $P$ (of the block
-    matrix $[[P, D], [0, P]]$): $P \to P^2$, $D \to PD + DP$.
+def _squarings(p, d, k, squarings):
+    r"""The block matrix $[[P, D], [0, P]]$ after $k$ (per entry, masked) squarings:
+    $P \to P^2$, $D \to PD + DP$; returns `(P, D)`.
 
     Squarings past the most any entry needs are skipped (a scalar `cond`; under `vmap` the
     predicate is batched and both branches run, masked): the first few one by one, the rest, rarely
-    needed, as one `cond`. (A loop, compiled once: unrolled 4x4 products per squaring make a
-    program XLA takes minutes to compile.)
+    needed, as one `cond`. The bounds are static (unlike the primal's `while_loop`), so that these
+    rules can themselves be differentiated in reverse mode (second derivatives). (A loop, compiled
+    once: unrolled 4x4 products per squaring make a program XLA takes minutes to compile.)
     """
-    count = len(mats)
     if not squarings:
-        return mats
+        return p, d
     most = jnp.max(k)
 
-    def square(i, flat):
-        m = _nested(flat, count)
-        new = [_mm(m[0], m[0])]
-        if count == 2:
-            pd, dp = _mm(m[0], m[1]), _mm(m[1], m[0])
-            new.append([[pd[r][c] + dp[r][c] for c in range(4)] for r in range(4)])
-        return jnp.stack(
-            [
-                jnp.where(i < k, n[r][c], o[r][c])
-                for n, o in zip(new, m)
-                for r in range(4)
-                for c in range(4)
-            ]
+    def square(i, carry):
+        p, d = carry
+        pd, dp = _mm(p, d), _mm(d, p)
+        new = (_mm(p, p), [[pd[r][c] + dp[r][c] for c in range(4)] for r in range(4)])
+        return tuple(
+            [[jnp.where(i < k, n[r][c], o[r][c]) for c in range(4)] for r in range(4)]
+            for n, o in zip(new, (p, d))
         )
 
-    def step(i, flat):
-        return jax.lax.cond(i < most, square, lambda i, flat: flat, i, flat)
+    def step(i, carry):
+        return jax.lax.cond(i < most, square, lambda i, carry: carry, i, carry)
 
-    flat = _flat(mats)
     first = min(squarings, _FIRST_SQUARINGS)
-    flat = jax.lax.fori_loop(0, first, step, flat)
+    carry = jax.lax.fori_loop(0, first, step, (p, d))
     if squarings > first:
         rest = functools.partial(jax.lax.fori_loop, first, squarings, step)
-        flat = jax.lax.cond(most > first, rest, lambda f: f, flat)
-    return _nested(flat, count)
+        carry = jax.lax.cond(most > first, rest, lambda c: c, carry)
+    return carry
 
 
 def _taylor(x):
@@ -138,8 +123,10 @@ def _coupled_taylor(x, transpose, g, g_times, loop=True):
     r"""The Taylor polynomial of the block matrix $[[Y, G], [0, Y]]$, $Y = X$ (or $X^T$): its
     blocks $(P, D)$. `g`: $G$ (nested 4x4), `g_times(m)`: $G m$.
 
-    The Horner steps are a loop: unrolled, XLA's CPU fusion recomputes the whole chain of steps
-    for each of the 32 entries (8x the arithmetic, measured)."""
+    The Horner steps are a loop by default: unrolled with a dense $G$ (the cotangent), XLA's CPU
+    fusion recomputes the whole chain of steps for each of the 32 entries (8x the arithmetic,
+    measured). With the companion-patterned $G$ of a tangent it fuses well, and `loop=False`
+    (unrolled) measured faster (one `jvp` 6.7 against 17 ms on the seed scene's matrices)."""
     shape, dtype = x[0].shape, x[0].dtype
     eye = _eye(shape, dtype)
     n = _TAYLOR_DEGREE
@@ -147,22 +134,19 @@ def _coupled_taylor(x, transpose, g, g_times, loop=True):
     yp = _apply(x, eye, transpose)
     p = [[eye[r][c] + yp[r][c] / n for c in range(4)] for r in range(4)]
 
-    if not loop:
-        for j in range(n - 1, 0, -1):
-            gp, yd, yp = g_times(p), _apply(x, d, transpose), _apply(x, p, transpose)
-            d = [[(yd[r][c] + gp[r][c]) / j for c in range(4)] for r in range(4)]
-            p = [[eye[r][c] + yp[r][c] / j for c in range(4)] for r in range(4)]
-        return p, d
-
-    def step(i, carry):
-        p, d = carry
-        j = (n - 1 - i).astype(dtype)
+    def step(p, d, j):
         gp, yd, yp = g_times(p), _apply(x, d, transpose), _apply(x, p, transpose)
         d = [[(yd[r][c] + gp[r][c]) / j for c in range(4)] for r in range(4)]
         p = [[eye[r][c] + yp[r][c] / j for c in range(4)] for r in range(4)]
         return p, d
 
-    return jax.lax.fori_loop(0, n - 1, step, (p, d))
+    if not loop:
+        for j in range(n - 1, 0, -1):
+            p, d = step(p, d, j)
+        return p, d
+    return jax.lax.fori_loop(
+        0, n - 1, lambda i, carry: step(*carry, (n - 1 - i).astype(dtype)), (p, d)
+    )
 
 
 def _structured(t):
@@ -181,17 +165,17 @@ def _tangent(x, k, t, squarings):
     r"""$L(2^k X, 2^k \dot X)$, the tangent of $\exp(X)^{2^k}$ along the companion-patterned
     $\dot X$ (entries `t`): 16 arrays."""
     p, d = _coupled_taylor(x, False, _structured(t), lambda m: _apply(t, m, False), loop=False)
-    _, d = _squarings([p, d], k, squarings)
+    _, d = _squarings(p, d, k, squarings)
     return [d[r][c] for r in range(4) for c in range(4)]
 
 
 def _cotangent(x, k, g, squarings):
     r"""The cotangent of the entries `x` of $X$ for the cotangent `g` (16 arrays) of
-    $\exp(X)^{2^k}$: the companion-patterned part of $L(2^k X^T, \bar F)\cdot$, summed over the
+    $\exp(X)^{2^k}$: the companion-patterned part of $L(2^k X^T, \bar F)$, summed over the
     three superdiagonal entries that share `x01`."""
     gm = [[g[4 * r + c] for c in range(4)] for r in range(4)]
     p, d = _coupled_taylor(x, True, gm, lambda m: _mm(gm, m))
-    _, d = _squarings([p, d], k, squarings)
+    _, d = _squarings(p, d, k, squarings)
     return d[0][1] + d[1][2] + d[2][3], d[3][0], d[3][2], d[3][3]
 
 

@@ -297,7 +297,10 @@ def derived_for_run(scheme, scene, s, *, concrete: bool, concrete_run: bool):
     if key is None:
         out = scheme.prepared(scene, s, concrete=concrete)
     else:
-        out = _memo((scheme, "prepared", key), lambda: scheme.prepared(scene, s, concrete=concrete))
+        out = _memo(
+            (scheme, "prepared", concrete, key),
+            lambda: scheme.prepared(scene, s, concrete=concrete),
+        )
     if concrete_run:
         out = _memo((out, "concrete_run"), out.for_concrete_run)
     return out

@@ -59,11 +59,6 @@ def _functional(args):
     return jnp.sum(jnp.asarray(WEIGHTS) * _stacked(args))
 
 
-def _norm_tol(x, f, factor=64):
-    """Rounding of scaling and squaring: relative to |F|, growing with |X| (the squarings)."""
-    return factor * EPS * max(1.0, np.abs(x).sum(axis=0).max()) * np.abs(f).max()
-
-
 def _squarings(x):
     return max(0, int(np.ceil(np.log2(np.abs(x).sum(axis=0).max() / 0.25))))
 
@@ -82,32 +77,39 @@ def test_exponential_matches_mpmath(big):
         assert np.abs(ours[i] - ref).max() <= tol, (i, _squarings(x))
 
 
+def _frechet_reference(args, eps):
+    """scipy's d/dp of sum(W * exp(X)) per input p and matrix, and a bound on a computed value's
+    error: the derivative is a block of exp([[X, E], [0, X]]), made by the same k squarings, so
+    the exponential's bound (`test_exponential_matches_mpmath`) applies to that block matrix,
+    2^k 8 eps max(|F|, |L|), times sum |W|; twice, for scipy's own rounding."""
+    ref, tol = np.zeros((5, N)), np.zeros((5, N))
+    for i in range(N):
+        vals = [float(a[i]) for a in args]
+        x = _matrix(*vals)
+        f = np.abs(scipy.linalg.expm(x)).max()
+        for p, e in enumerate(_directions(*vals)):
+            frechet = scipy.linalg.expm_frechet(x, e, compute_expm=False)
+            ref[p, i] = np.sum(WEIGHTS[i] * frechet)
+            size = max(f, np.abs(frechet).max()) * np.abs(WEIGHTS[i]).sum()
+            tol[p, i] = 2 * 2 ** _squarings(x) * 8 * eps * size
+    return ref, tol
+
+
 @pytest.mark.parametrize("big", [False, True])
 def test_reverse_and_forward_derivatives_match_scipy_frechet(big):
     """d/dp of sum(W * exp(X)) for each input p and matrix, three ways: `jax.grad`, `jax.jvp`
     (one unit direction per input) and `scipy.linalg.expm_frechet` along dX/dp."""
     args = _inputs(2, big=big)
     grads = jax.jit(jax.grad(_functional))(args)
-    ref = np.zeros((5, N))
-    tol = np.zeros(N)
-    for i in range(N):
-        vals = [float(a[i]) for a in args]
-        x = _matrix(*vals)
-        for p, e in enumerate(_directions(*vals)):
-            ref[p, i] = np.sum(WEIGHTS[i] * scipy.linalg.expm_frechet(x, e, compute_expm=False))
-        # the derivative's rounding: that of exp(X) (the Taylor steps and squarings of the
-        # block matrix), times the size of the weights and of dX/dp
-        tol[i] = (
-            16 * _norm_tol(x, scipy.linalg.expm(x)) * np.abs(WEIGHTS[i]).sum() * max(1.0, *vals)
-        )
+    ref, tol = _frechet_reference(args, EPS)
     for p in range(5):
-        assert np.all(np.abs(np.asarray(grads[p]) - ref[p]) <= tol), p
+        assert np.all(np.abs(np.asarray(grads[p]) - ref[p]) <= tol[p]), p
     jvp = jax.jit(lambda a, t: jax.jvp(_functional, (a,), (t,)))
     for p in range(5):
         tangent = tuple(jnp.ones(N) if q == p else jnp.zeros(N) for q in range(5))
         # each matrix depends on its own entries only, so one all-ones direction gives the sum
         _, dot = jvp(args, tangent)
-        assert abs(float(dot) - ref[p].sum()) <= tol.sum(), p
+        assert abs(float(dot) - ref[p].sum()) <= tol[p].sum(), p
 
 
 def test_linearize_under_vmap_equals_the_gradient():
@@ -131,9 +133,11 @@ def test_vmapped_gradient_equals_a_loop():
     vg = jax.jit(jax.vmap(jax.grad(_functional)))(stacked)
     grad = jax.jit(jax.grad(_functional))
     for b, args in enumerate(batch):
+        # both within the rounding bound of the exact value: apart by at most twice it
         g = grad(args)
+        _, tol = _frechet_reference(args, EPS)
         for p in range(5):
-            np.testing.assert_allclose(vg[p][b], g[p], rtol=1e-13, atol=0)
+            assert np.all(np.abs(np.asarray(vg[p][b]) - np.asarray(g[p])) <= 2 * tol[p]), p
 
 
 def test_second_derivatives_in_every_order_agree_with_differences():
@@ -163,12 +167,12 @@ def test_second_derivatives_in_every_order_agree_with_differences():
 
 
 def test_float32_runs_and_agrees_to_its_precision():
-    args = _inputs(8)
-    g64 = jax.jit(jax.grad(_functional))(args)
-    g32 = jax.jit(jax.grad(lambda a: _functional(a).astype(jnp.float32)))(
-        tuple(a.astype(jnp.float32) for a in args)
+    # float32's bound (its eps in the float64 bound), from the float64 inputs rounded to float32
+    args = tuple(a.astype(jnp.float32) for a in _inputs(8))
+    g32 = jax.jit(jax.grad(lambda a: _functional(a).astype(jnp.float32)))(args)
+    ref, tol = _frechet_reference(
+        tuple(a.astype(jnp.float64) for a in args), np.finfo(np.float32).eps
     )
-    for x, y in zip(g32, g64):
+    for p, x in enumerate(g32):
         assert x.dtype == jnp.float32
-        scale = float(jnp.max(jnp.abs(y)))
-        assert float(jnp.max(jnp.abs(x - y))) <= 1e4 * np.finfo(np.float32).eps * scale
+        assert np.all(np.abs(np.asarray(x, np.float64) - ref[p]) <= tol[p]), p
