@@ -8,7 +8,9 @@ Every time comes with its error against the independent reference (benchmarks/re
    scene's two default runs against the limit side by side, in 7 rounds (`paired`: the ratio of
    each round and their median, since the limit itself drifts by 20-40 % within minutes here);
 2. the seed's A.1 algorithm, timed in the same run (4 frames, extrapolated to 368: its cost per
-   frame is constant), against both schemes (targets: prefix >= 3,000x, continuous >= 10,000x);
+   frame is constant), against both schemes (targets: prefix >= 3,000x, continuous >= 10,000x):
+   once against the scene table's times, and side by side in 5 rounds (`seed_paired`: the seed
+   and both schemes in each round, the median of the rounds' speed-ups);
 3. 10x the frames (3,680) against 368 (target: <= 4x the time);
 4. the gradient of a tip-path loss against its forward pass, both schemes (target: <= 4x);
 5. refinement: the panel doublings a scene needs and what each costs (compilation);
@@ -20,7 +22,7 @@ Every time comes with its error against the independent reference (benchmarks/re
 
 Writes benchmarks/results/performance.{md,jsonl}::
 
-    python -m benchmarks.performance            # about 6 minutes
+    python -m benchmarks.performance            # 2.5-5 minutes
     python -m benchmarks.performance --quick    # no seed run, fewer repetitions
 """
 
@@ -153,6 +155,45 @@ def seed_rows(scene_records):
                 )
             )
             print(rows[-1], flush=True)
+    return rows
+
+
+def seed_paired_rows(rounds=5, repeats=10):
+    """The seed's algorithm and jaxrod's default runs on the seed scene side by side, in `rounds`
+    rounds (the seed on 4 spread frames, extrapolated to all 368; then each scheme, a median of
+    `repeats` warm calls): each round's speed-up and their median. The seed's scipy run and
+    jaxrod's run drift with the machine's load like the limit does; measured minutes apart, their
+    ratio moves by 15-40 %."""
+    spec = scenes.get("appendix_literal")
+    sc = _bench.to_jaxrod(spec)
+    idx = seed_baseline.spread_frames(spec.frames, 4)
+    schemes = ("continuous", "prefix")
+    for scheme in schemes:  # compiled before the rounds
+        jaxrod.simulate(sc, scheme, throw=False)
+    seed_s, times = [], {k: [] for k in schemes}
+    for _ in range(rounds):
+        out = seed_baseline.run_seed(spec, idx, amplitude="equation")
+        seed_s.append(out["seconds_per_frame"] * spec.frames)
+        for scheme in schemes:
+            tm = warm_ms(lambda scheme=scheme: jaxrod.simulate(sc, scheme, throw=False), repeats)
+            times[scheme].append(tm.warm)
+    rows = []
+    for scheme in schemes:
+        ratios = np.asarray(seed_s) / np.asarray(times[scheme])
+        rows.append(
+            dict(
+                part="seed_paired",
+                scheme=scheme,
+                rounds=rounds,
+                median_speedup=float(np.median(ratios)),
+                min_speedup=float(np.min(ratios)),
+                max_speedup=float(np.max(ratios)),
+                seed_median_s=float(np.median(seed_s)),
+                jaxrod_median_s=float(np.median(times[scheme])),
+                target=">= 10,000x" if scheme == "continuous" else ">= 3,000x",
+            )
+        )
+        print(rows[-1], flush=True)
     return rows
 
 
@@ -385,6 +426,29 @@ def write(records, limit, elapsed):
             ["scheme", "seed_s", "jaxrod_s", "speedup"],
         ),
         (
+            "seed_paired",
+            [
+                "scheme",
+                "rounds",
+                "median speed-up",
+                "min",
+                "max",
+                "seed median s",
+                "jaxrod median s",
+                "target",
+            ],
+            [
+                "scheme",
+                "rounds",
+                "median_speedup",
+                "min_speedup",
+                "max_speedup",
+                "seed_median_s",
+                "jaxrod_median_s",
+                "target",
+            ],
+        ),
+        (
             "frames",
             ["scheme", "368 frames s", "3680 frames s", "ratio", "time"],
             ["scheme", "t368_s", "t3680_s", "ratio", "time_evaluation"],
@@ -443,6 +507,7 @@ def main(argv=None):
     records += paired_rows(rounds=3 if args.quick else 7)
     if not args.quick:
         records += seed_rows(records)
+        records += seed_paired_rows()
     records += frames_rows(repeats)
     records += gradient_rows(repeats)
     records += refinement_rows()
