@@ -11,7 +11,9 @@ Every time comes with its error against the independent reference (benchmarks/re
    frame is constant), against both schemes (targets: prefix >= 3,000x, continuous >= 10,000x):
    once against the scene table's times, and side by side in 5 rounds (`seed_paired`: the seed
    and both schemes in each round, the median of the rounds' speed-ups);
-3. 10x the frames (3,680) against 368 (target: <= 4x the time);
+3. 10x the frames (3,680) against 368 (target: <= 4x the time), with glibc's default allocator
+   settings and, last (the setting is process-wide), with freed memory kept for reuse as the
+   command line sets it (`jaxrod.io.keep_freed_memory`);
 4. the gradient of a tip-path loss against its forward pass, both schemes (target: <= 4x);
 5. refinement: the panel doublings a scene needs and what each costs (compilation);
 6. the prefix scheme at 24, 32 and 48 panels, 20 repetitions each, in a subprocess with a timeout
@@ -48,6 +50,7 @@ import numpy as np
 
 import jaxrod
 from benchmarks import _bench, scenes, seed_baseline  # _bench enables x64
+from jaxrod.io import keep_freed_memory
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SCENES = ("appendix_literal", "appendix", "uniform", "taper", "sinusoidal", "antenna")
@@ -197,7 +200,13 @@ def seed_paired_rows(rounds=5, repeats=10):
     return rows
 
 
-def frames_rows(repeats):
+def frames_rows(repeats, allocator="default"):
+    """368 against 3,680 frames of the seed scene, both schemes. `allocator`: `"default"`
+    (glibc's own settings, as a plain Python process has them) or `"kept"` (after
+    `jaxrod.io.keep_freed_memory()`, as the command line and `configure_application()` set it:
+    freed memory kept for the next outputs; process-wide, so measured last)."""
+    if allocator == "kept" and not keep_freed_memory():
+        return []
     spec = scenes.get("appendix_literal")
     sc = _bench.to_jaxrod(spec)
     rows = []
@@ -211,6 +220,7 @@ def frames_rows(repeats):
             dict(
                 part="frames",
                 scheme=scheme,
+                allocator=allocator,
                 t368_s=times[368][0],
                 t3680_s=times[3680][0],
                 ratio=times[3680][0] / times[368][0],
@@ -450,8 +460,8 @@ def write(records, limit, elapsed):
         ),
         (
             "frames",
-            ["scheme", "368 frames s", "3680 frames s", "ratio", "time"],
-            ["scheme", "t368_s", "t3680_s", "ratio", "time_evaluation"],
+            ["scheme", "allocator", "368 frames s", "3680 frames s", "ratio", "time"],
+            ["scheme", "allocator", "t368_s", "t3680_s", "ratio", "time_evaluation"],
         ),
         (
             "gradient",
@@ -513,6 +523,7 @@ def main(argv=None):
     records += refinement_rows()
     records += hang_rows()
     records += startup_rows(2 if args.quick else 3)
+    records += frames_rows(repeats, allocator="kept")  # process-wide: last
     write(records, limit, time.perf_counter() - t0)
 
 

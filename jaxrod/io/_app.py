@@ -1,8 +1,9 @@
 """What an application (the command line, a notebook, a benchmark) sets up before it simulates.
 
 The library itself never changes `jax.config`; an application calls `configure_application()` at
-its edge: float64, and JAX's persistent compilation cache in the user's cache directory, so a
-second run of the same command skips XLA compilation.
+its edge: float64, JAX's persistent compilation cache in the user's cache directory, so a
+second run of the same command skips XLA compilation, and (glibc only) an allocator that keeps
+freed memory for the next run's outputs (`keep_freed_memory`).
 """
 
 from __future__ import annotations
@@ -16,7 +17,13 @@ from pathlib import Path
 
 from ._files import atomic_write_bytes
 
-__all__ = ["bypass_cache", "cache_directory", "configure_application", "compiled_code_missing"]
+__all__ = [
+    "bypass_cache",
+    "cache_directory",
+    "configure_application",
+    "compiled_code_missing",
+    "keep_freed_memory",
+]
 
 #: Environment variable naming the compilation cache directory (`off` or empty: no cache).
 CACHE_ENV = "JAXROD_CACHE_DIR"
@@ -48,8 +55,49 @@ def _writable(folder: Path) -> bool:
         return False
 
 
-def configure_application(*, x64: bool = True, cache: bool = True, programs: bool = True) -> str:
-    """Enable float64 and (when possible) the persistent compilation cache.
+#: glibc's `mallopt` parameters (malloc.h) and the values `keep_freed_memory` sets.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD = 256 << 20
+TRIM_THRESHOLD = 512 << 20
+
+
+def keep_freed_memory() -> bool:
+    """Let the C allocator keep freed memory for reuse (glibc on Linux; elsewhere nothing).
+
+    glibc serves an allocation above its mmap threshold (at most 32 MB by default) with fresh
+    pages from the kernel and returns them on free, so every call that makes a large output pays
+    a page fault per 4 kB page again: 3,680 frames of the seed scene (71 MB of outputs) spent
+    about half their time so (measured: 16.6 ms a call against 7.8 ms with this setting). This
+    raises the mmap threshold to 256 MB and the trim threshold to 512 MB (`mallopt`), so that
+    up to 512 MB freed stays in the process and the next outputs reuse it. Process-wide, so an
+    application's choice (`configure_application(allocator=True)`, the command line's default),
+    never the library's.
+
+    Returns:
+        Whether the allocator took the setting (False where it is not glibc's).
+    """
+    import ctypes
+    import ctypes.util
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):  # not glibc (musl has no mallopt)
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(
+        mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)
+    )
+
+
+def configure_application(
+    *, x64: bool = True, cache: bool = True, programs: bool = True, allocator: bool = True
+) -> str:
+    """Enable float64, (when possible) the persistent compilation cache, and with `allocator`
+    an allocator that keeps freed memory for reuse (`keep_freed_memory`).
 
     With `programs`, jaxrod's own jitted stages are also kept there as compiled executables
     (in `<cache>/programs`), so that a later run of the same command neither traces
@@ -68,6 +116,8 @@ def configure_application(*, x64: bool = True, cache: bool = True, programs: boo
 
     if x64:
         jax.config.update("jax_enable_x64", True)
+    if allocator:
+        keep_freed_memory()
     folder = cache_directory() if cache else None
     if folder is None:
         return "compilation cache: off"
