@@ -98,40 +98,48 @@ def scene_rows(limit, names, repeats):
     return rows
 
 
+def _side_by_side(sc, other, rounds, repeats):
+    """`rounds` rounds of (`other()`, a time in seconds; then both schemes' default runs of `sc`,
+    each a median of `repeats` warm calls): `(other's times, {scheme: times})`, one per round.
+    Both schemes are compiled before the rounds."""
+    schemes = ("continuous", "prefix")
+    for scheme in schemes:
+        jaxrod.simulate(sc, scheme, throw=False)
+    others, times = [], {k: [] for k in schemes}
+    for _ in range(rounds):
+        others.append(other())
+        for scheme in schemes:
+            tm = warm_ms(lambda scheme=scheme: jaxrod.simulate(sc, scheme, throw=False), repeats)
+            times[scheme].append(tm.warm)
+    return np.asarray(others), {k: np.asarray(v) for k, v in times.items()}
+
+
+def _spread(x):
+    return float(np.median(x)), float(np.min(x)), float(np.max(x))
+
+
 def paired_rows(rounds=7, repeats=10):
     """The seed scene's default runs against the cos/sin limit, measured in turn in `rounds`
     rounds (limit, continuous, prefix; each a median of `repeats` warm calls): the ratio of each
     round, and their median. On a shared machine the limit itself moves by 20-40 % within minutes,
     so a ratio of two numbers taken minutes apart is mostly that drift; one taken side by side
     is not."""
-    spec = scenes.get("appendix_literal")
-    sc = _bench.to_jaxrod(spec)
-    schemes = ("continuous", "prefix")
-    ratios = {k: [] for k in schemes}
-    times = {k: [] for k in ("limit", *schemes)}
-    for scheme in schemes:  # compiled before the rounds
-        jaxrod.simulate(sc, scheme, throw=False)
-    for _ in range(rounds):
-        limit = cos_sin_limit(2 * repeats)
-        times["limit"].append(limit)
-        for scheme in schemes:
-            tm = warm_ms(lambda scheme=scheme: jaxrod.simulate(sc, scheme, throw=False), repeats)
-            times[scheme].append(tm.warm)
-            ratios[scheme].append(tm.warm / limit)
+    sc = _bench.to_jaxrod(scenes.get("appendix_literal"))
+    limits, times = _side_by_side(sc, lambda: cos_sin_limit(2 * repeats), rounds, repeats)
     rows = []
-    for scheme in schemes:
-        r = ratios[scheme]
+    for scheme, t in times.items():
+        median, low, high = _spread(t / limits)
         rows.append(
             dict(
                 part="paired",
                 scheme=scheme,
                 rounds=rounds,
-                median_ratio=float(np.median(r)),
-                min_ratio=float(np.min(r)),
-                max_ratio=float(np.max(r)),
-                median_s=float(np.median(times[scheme])),
-                limit_median_s=float(np.median(times["limit"])),
-                limit_range_s=[float(np.min(times["limit"])), float(np.max(times["limit"]))],
+                median_ratio=median,
+                min_ratio=low,
+                max_ratio=high,
+                median_s=float(np.median(t)),
+                limit_median_s=float(np.median(limits)),
+                limit_range_s=[float(np.min(limits)), float(np.max(limits))],
                 target="<= 2x" if scheme == "continuous" else "<= 4x",
             )
         )
@@ -168,31 +176,26 @@ def seed_paired_rows(rounds=5, repeats=10):
     jaxrod's run drift with the machine's load like the limit does; measured minutes apart, their
     ratio moves by 15-40 %."""
     spec = scenes.get("appendix_literal")
-    sc = _bench.to_jaxrod(spec)
     idx = seed_baseline.spread_frames(spec.frames, 4)
-    schemes = ("continuous", "prefix")
-    for scheme in schemes:  # compiled before the rounds
-        jaxrod.simulate(sc, scheme, throw=False)
-    seed_s, times = [], {k: [] for k in schemes}
-    for _ in range(rounds):
+
+    def seed():
         out = seed_baseline.run_seed(spec, idx, amplitude="equation")
-        seed_s.append(out["seconds_per_frame"] * spec.frames)
-        for scheme in schemes:
-            tm = warm_ms(lambda scheme=scheme: jaxrod.simulate(sc, scheme, throw=False), repeats)
-            times[scheme].append(tm.warm)
+        return out["seconds_per_frame"] * spec.frames
+
+    seed_s, times = _side_by_side(_bench.to_jaxrod(spec), seed, rounds, repeats)
     rows = []
-    for scheme in schemes:
-        ratios = np.asarray(seed_s) / np.asarray(times[scheme])
+    for scheme, t in times.items():
+        median, low, high = _spread(seed_s / t)
         rows.append(
             dict(
                 part="seed_paired",
                 scheme=scheme,
                 rounds=rounds,
-                median_speedup=float(np.median(ratios)),
-                min_speedup=float(np.min(ratios)),
-                max_speedup=float(np.max(ratios)),
+                median_speedup=median,
+                min_speedup=low,
+                max_speedup=high,
                 seed_median_s=float(np.median(seed_s)),
-                jaxrod_median_s=float(np.median(times[scheme])),
+                jaxrod_median_s=float(np.median(t)),
                 target=">= 10,000x" if scheme == "continuous" else ">= 3,000x",
             )
         )

@@ -12,6 +12,8 @@ import sys
 
 import pytest
 
+from jaxrod.io import _app
+
 pytestmark = pytest.mark.skipif(
     not sys.platform.startswith("linux"), reason="glibc's allocator, Linux only"
 )
@@ -46,17 +48,7 @@ def _faults(case):
     return [int(x) for x in out.stdout.split()]
 
 
-def _glibc() -> bool:
-    import ctypes
-    import ctypes.util
-
-    try:
-        return hasattr(ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6"), "mallopt")
-    except OSError:
-        return False
-
-
-@pytest.mark.skipif(not _glibc(), reason="needs glibc's mallopt")
+@pytest.mark.skipif(_app.glibc_mallopt() is None, reason="needs glibc's mallopt")
 def test_kept_memory_is_reused_without_page_faults():
     default = _faults("default")
     # glibc's default: a fresh mapping every time, each page faulted in again
@@ -70,8 +62,6 @@ def test_kept_memory_is_reused_without_page_faults():
 
 def test_without_glibc_nothing_is_set(monkeypatch):
     import ctypes
-
-    from jaxrod.io import _app
 
     def no_libc(*args, **kwargs):
         raise OSError("no C library here")

@@ -66,8 +66,8 @@ def keep_freed_memory() -> bool:
 
     glibc serves an allocation above its mmap threshold (at most 32 MB by default) with fresh
     pages from the kernel and returns them on free, so every call that makes a large output pays
-    a page fault per 4 kB page again: 3,680 frames of the seed scene (71 MB of outputs) spent
-    about half their time so (measured: 16.6 ms a call against 7.8 ms with this setting). This
+    for its pages again, one page fault each: 3,680 frames of the seed scene (71 MB of outputs)
+    spent about half their time so (measured: 16.6 ms a call against 7.8 ms with this setting). This
     raises the mmap threshold to 256 MB and the trim threshold to 512 MB (`mallopt`), so that
     up to 512 MB freed stays in the process and the next outputs reuse it. Process-wide, so an
     application's choice (`configure_application(allocator=True)`, the command line's default),
@@ -76,21 +76,29 @@ def keep_freed_memory() -> bool:
     Returns:
         Whether the allocator took the setting (False where it is not glibc's).
     """
+    mallopt = glibc_mallopt()
+    if mallopt is None:
+        return False
+    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(
+        mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)
+    )
+
+
+def glibc_mallopt():
+    """glibc's `mallopt(param, value)` through ctypes, or None (not Linux, or not glibc: musl has
+    no `mallopt`)."""
     import ctypes
     import ctypes.util
     import sys
 
     if not sys.platform.startswith("linux"):
-        return False
+        return None
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):  # not glibc (musl has no mallopt)
-        return False
+        mallopt = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").mallopt
+    except (OSError, AttributeError):
+        return None
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
-    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(
-        mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)
-    )
+    return mallopt
 
 
 def configure_application(
