@@ -27,7 +27,6 @@ import imageio.v3 as iio
 import numpy as np
 
 from benchmarks import _bench, render_redraw  # noqa: F401  (_bench enables x64)
-
 from jaxrod.pipeline import frames_for_render, run_scene
 from jaxrod.render import render_animation
 

@@ -7,6 +7,7 @@ from ._app import bypass_cache as bypass_cache
 from ._app import cache_directory as cache_directory
 from ._app import compiled_code_missing as compiled_code_missing
 from ._app import configure_application as configure_application
+from ._app import fast_cpu_compilation as fast_cpu_compilation
 from ._app import keep_freed_memory as keep_freed_memory
 from ._arguments import argv_problem as argv_problem
 from ._arguments import guarded as guarded
