@@ -286,6 +286,24 @@ class Scaled(AbstractProfile):
         return self.factor * self.inner(s)
 
 
+class Either(AbstractProfile):
+    """`first(s)` where `pick` is false, `second(s)` where it is true: one structure for two
+    profiles of different kinds, so that two rods differing in that profile's kind can share a
+    batch (`jaxrod._stack.pair_up`: a sweep runs each cell's scene and comparison rod as one).
+
+    Both profiles are evaluated and one value is selected (`jnp.where`), so the value, and its
+    derivatives in `s`, are exactly those of the profile picked. The other one must be finite
+    wherever it is evaluated for reverse-mode derivatives to be finite.
+    """
+
+    first: AbstractProfile
+    second: AbstractProfile
+    pick: Array
+
+    def __call__(self, s):
+        return jnp.where(self.pick, self.second(s), self.first(s))
+
+
 #: The built-in families by name (the `family = "..."` of a scene file's profile table).
 PROFILE_FAMILIES: dict[str, type[AbstractProfile]] = {
     cls.family: cls for cls in (Constant, Exponential, Sinusoidal, Gaussian, Polynomial, LogSpline)

@@ -2,11 +2,13 @@ r"""A batch of scenes: one `jaxrod.Scene` whose array leaves carry a leading bat
 
 All members share one structure (the same modes and $m$, the same profile families, the same
 settings); `stack_scenes` makes a batch from a list and says which field differs when it cannot
-(`structure_difference`); `batch_size`, `member` and `take` read a batch back.
+(`structure_difference`); `batch_size`, `member` and `take` read a batch back. `pair_up` gives
+two scenes whose profiles differ in kind one structure (a sweep's scene and comparison rod).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Sequence
 
@@ -17,7 +19,7 @@ import numpy as np
 
 from ._scene import Scene
 
-__all__ = ["stack_scenes", "structure_difference", "batch_size", "member", "take"]
+__all__ = ["stack_scenes", "structure_difference", "batch_size", "member", "take", "pair_up"]
 
 
 def structure_difference(a, b, path: str) -> str | None:
@@ -118,3 +120,80 @@ def _array_leaves(tree):
 def take(tree, index):
     """Rows `index` (a NumPy index array) of every array leaf, on the host."""
     return jax.tree.map(lambda x: np.asarray(x)[index] if eqx.is_array(x) else x, tree)
+
+
+def pair_up(a, b, labels=("name",), batch=()):
+    """`(a2, b2)`: `a` and `b` with one pytree structure, or None when they cannot have one.
+
+    Where a profile differs in structure (another kind, another static field, other leaf shapes),
+    both get `Either(profile_a, profile_b, pick)` with `pick` false in `a2` and true in `b2`, so
+    each still evaluates its own profile exactly. Anything else that differs (a static setting,
+    the number of modes, an array's shape outside a profile) gives None, except the static
+    fields named in `labels` (a scene's `name`, which no computation reads): `b2` takes `a`'s.
+    For two batches of `n` members each, `batch=(n,)` gives each `pick` its batch axis.
+
+    Example:
+        >>> import jaxrod
+        >>> mode = jaxrod.Mode(2.0, [0.1, 0, 0, 0], [0, 0.1, 0, 0])
+        >>> drive = jaxrod.Drive(1.0, [mode])
+        >>> a = jaxrod.Scene(jaxrod.Rod(2.0, 1.0, lambda s: 1.0 + s, 40.0), drive)
+        >>> b = jaxrod.Scene(jaxrod.Rod(2.0, 1.0, 2.0, 40.0), drive)
+        >>> a2, b2 = pair_up(a, b)
+        >>> float(a2.rod.density(1.0)), float(b2.rod.density(1.0))
+        (2.0, 2.0)
+    """
+    from ._profiles import AbstractProfile, Either
+
+    def align(x, y):
+        if structure_difference(x, y, "") is None and _same_leaves(x, y):
+            return x, y
+        if isinstance(x, AbstractProfile) and isinstance(y, AbstractProfile):
+            no, yes = jnp.zeros(batch, bool), jnp.ones(batch, bool)
+            return Either(x, y, no), Either(x, y, yes)
+        if isinstance(x, eqx.Module) and type(x) is type(y):
+            for f in dataclasses.fields(x):
+                vx, vy = getattr(x, f.name, None), getattr(y, f.name, None)
+                if f.metadata.get("static", False):
+                    if vx != vy and f.name in labels:
+                        y = _with_field(y, f.name, vx)
+                    elif vx != vy:
+                        return None
+                    continue
+                pair = align(vx, vy)
+                if pair is None:
+                    return None
+                if pair[0] is not vx or pair[1] is not vy:
+                    x, y = _with_field(x, f.name, pair[0]), _with_field(y, f.name, pair[1])
+            return x, y
+        if isinstance(x, (tuple, list)) and type(x) is type(y) and len(x) == len(y):
+            pairs = [align(u, v) for u, v in zip(x, y, strict=True)]
+            if any(p is None for p in pairs):
+                return None
+            return type(x)(p[0] for p in pairs), type(x)(p[1] for p in pairs)
+        return None
+
+    return align(a, b)
+
+
+def _with_field(module, name, value):
+    """A copy of an equinox module with one field replaced (static fields included, which
+    `eqx.tree_at` cannot reach), its `__init__` not run again."""
+    new = copy.copy(module)
+    object.__setattr__(new, name, value)
+    return new
+
+
+def _same_leaves(x, y) -> bool:
+    """One pytree structure, and array leaves of the same shapes and dtypes."""
+    lx, tx = jax.tree_util.tree_flatten(x)
+    ly, ty = jax.tree_util.tree_flatten(y)
+    if tx != ty:
+        return False
+    for u, v in zip(lx, ly, strict=True):
+        if eqx.is_array(u) != eqx.is_array(v):
+            return False
+        if eqx.is_array(u) and (
+            jnp.shape(u) != jnp.shape(v) or jnp.result_type(u) != jnp.result_type(v)
+        ):
+            return False
+    return True
