@@ -82,7 +82,7 @@ def test_every_cell_equals_a_direct_simulation(scene_path, swept):
     plan = _plan()
     base = read_scene(scene_path)
     t = np.linspace(0.0, 2.0, 6)
-    squarings = int(ds.attrs["squarings"])
+    squarings = ds.attrs["squarings"]  # None: each exponential makes the squarings it needs
     whipping = 0
     for cell in range(plan.n_cells):
         idx = np.unravel_index(cell, plan.shape)
@@ -130,9 +130,11 @@ def test_interrupted_sweep_resumes_to_the_same_store(scene_path, swept, tmp_path
 
 
 def test_the_probe_cells_ride_in_the_first_block_call(scene_path, tmp_path, monkeypatch):
-    """Where the probe cells settle the panels, they do so in the sweep's own first call: a fresh
-    sweep of n blocks calls its compiled cell function n times (the probes fill slots of block
-    0's call), and the block 0 kept from that call is the one a resumed sweep computes alone."""
+    """Where the probe cells settle the panels, they do so in the sweep's own first calls: a fresh
+    sweep of n blocks calls its compiled cell function n times at its panels (the probes fill
+    slots of block 0's call) after one call at one panel, and the block 0 kept from that call is
+    the one a resumed sweep computes alone.
+    Nothing else is called: no pass over the cells (the prefix squarings are each cell's own)."""
     from jaxrod import _chunked
     from jaxrod.io._sweep_runner import call_size, probe_slots
 
@@ -149,7 +151,9 @@ def test_the_probe_cells_ride_in_the_first_block_call(scene_path, tmp_path, monk
     out = str(tmp_path / "p.zarr")
     report = run_sweep(spec, plan, out, tips=True, progress=False)
     assert report.complete and report.blocks == 3 and report.rerun == 0
-    assert sizes.count(call_size(plan, scheme)) == 3
+    # each call holds every cell's scene and comparison rod (members of one batch); this tapered
+    # rod is not resolved at one panel: one call there (the probes and block 0), then 3 at two
+    assert sizes.count(2 * call_size(plan, scheme)) == 4 and len(sizes) == 4
     # the same sweep, stopped before its first block and resumed: block 0 in a call of its own
     again = str(tmp_path / "q.zarr")
     assert not run_sweep(spec, plan, again, tips=True, progress=False, max_chunks=0).complete
@@ -262,20 +266,24 @@ def test_two_processes_on_localhost_write_the_store_of_one(scene_path, tmp_path)
 
 
 @pytest.mark.parametrize(
-    "axes, alone",
+    "axes, keys, alone",
     [
-        (("drive.P=1.0,1.3",), False),  # resolved at the first panels: the batch probe decides
-        (("drive.modes[0].gamma[2]=-2,4",), True),  # needs refinement: each probe alone
+        (("drive.P=1.0,1.3",), [], False),  # resolved at two panels in the batch probe
+        (("drive.P=1.0,1.3",), ["rod.radius=0.4"], False),  # a uniform rod: one panel
+        (("drive.modes[0].gamma[2]=-2,4",), [], True),  # needs refinement: each probe alone
     ],
 )
-def test_the_rule_is_the_most_panels_any_probe_needs(scene_path, monkeypatch, axes, alone):
-    """The sweep's panels are the most that `simulate`'s automatic refinement chooses for any probe
-    cell or its comparison, whether the sweep's own batch settles it (every probe resolved at the
-    first panels) or each probe is refined alone."""
+def test_the_rule_is_the_fewest_panels_resolving_every_probe(
+    scene_path, monkeypatch, axes, keys, alone
+):
+    """The sweep's panels: one where every probe cell and its comparison is resolved at one panel,
+    else two where they are all resolved there (the sweep's own first calls settle it), else the
+    most that `simulate`'s automatic refinement (from two) chooses for any probe, each refined
+    alone."""
     from jaxrod.io import _sweep_runner
     from jaxrod.io._sweep_scenes import CellBuilder
 
-    spec = read_scene(scene_path)
+    spec = read_scene(scene_path).replace_keys(keys)
     plan = SweepPlan(tuple(parse_axis(a) for a in axes), chunk=4)
     builder = CellBuilder(spec, plan, None, None)
     t = np.linspace(0.0, 2.0, 6)
@@ -286,13 +294,21 @@ def test_the_rule_is_the_most_panels_any_probe_needs(scene_path, monkeypatch, ax
         builder, jaxrod.Prefix(), t, 20.0, False, 4, None
     )
     assert bool(calls) == alone
-    scheme = jaxrod.Prefix(squarings=squarings)
-    want = []
+    assert rule.quadrature.panels == panels
+    at_one, refined = [], []
     for cell in plan.probe_cells():
         values = {k: v[0] for k, v in plan.values([cell]).items()}
         sp = spec.replace_keys([f"{k}={float(v)!r}" for k, v in values.items()])
         for scene in (sp.build(), sp.comparison().build()):
-            res = jaxrod.simulate(scene, scheme, t=t, outputs=("r", "tip"), throw=False)
-            want.append(int(res.validity.quad_panels))
-    assert panels == max(want) and rule.quadrature.panels == panels
-    assert (panels > 2) == alone
+            one = jaxrod.simulate(
+                scene,
+                jaxrod.Prefix().with_quadrature(panels=1),
+                t=t,
+                outputs=("r", "tip"),
+                throw=False,
+            ).validity
+            at_one.append(bool(one.quad_error <= one.quad_tol))
+            res = jaxrod.simulate(scene, jaxrod.Prefix(), t=t, outputs=("r", "tip"), throw=False)
+            refined.append(int(res.validity.quad_panels))
+    assert panels == (1 if all(at_one) else max(refined))
+    assert (panels == 1) == bool(keys) and (panels > 2) == alone

@@ -2,25 +2,31 @@
 
 Panels: chosen once from the probe cells (the corners of the grid and its centre), scene and
 comparison. Every block call has room for the probes (`probe_slots`); the sweep's first call runs
-them with its first block at the scheme's initial panels, and when every probe is resolved there,
-that is the rule (the first block's outputs are kept). Otherwise each probe is simulated alone
-with automatic refinement, and the most panels any needed is the rule. A cell whose quadrature
+them with its first block at one panel (`PROBE_PANELS`), then, if one is not enough, at the
+scheme's initial count (two, prefix scheme); where every probe is resolved, that is the rule
+(the first block's outputs are kept). Otherwise each probe is simulated alone with `simulate`'s
+automatic refinement, and the most panels any needed is the rule. A cell whose quadrature
 estimate fails at the rule's count is re-run alone on the host with doubled panels (up to
-`MAX_HOST_REFINEMENTS` times), through the same cell function. Prefix scheme: the squarings of
-the exponential are the most any cell needs (a cheap pass over all cells)."""
+`MAX_HOST_REFINEMENTS` times), through the same cell function. Prefix scheme: each cell's
+exponentials make the squarings they need and no more (a loop that stops at the most a block
+needs, whose values do not depend on the bound), so no pass over the cells chooses them.
+
+Blocks with a comparison rod: the scene and comparison of every cell are members of one batch
+(`Runner.batch`), so the sweep traces and compiles one simulation, not two: measured on the
+benchmark's sweep (fig5.4, 60 points, 32 frames, prefix) 2.2 s against 3.1 s for the first call
+(compilation included), 0.52-0.58 s against 0.42-0.47 s for each later block of 256 cells (the
+comparison's constant profiles are then evaluated as general ones)."""
 
 from __future__ import annotations
-
-import dataclasses
 
 import equinox as eqx
 import jax
 import numpy as np
 
-from .._batch import default_s, most_squarings, squarings_needed
+from .._batch import default_s
 from .._chunked import ChunkedMap
-from .._stack import member, take
-from ._sweep_values import cell_function
+from .._stack import batch_size, member, pair_up, take
+from ._sweep_values import cell_function, join_pair, member_function
 
 __all__ = [
     "Runner",
@@ -33,17 +39,62 @@ __all__ = [
     "MAX_HOST_REFINEMENTS",
 ]
 
+#: The panels the sweep's first call tries with the probe cells, before the scheme's initial
+#: count (`simulate`'s: two, prefix scheme) when that is more. A smooth rod's quadrature is at
+#: rounding at one panel already (fig5.4 at 60 points: an estimate of 1.7e-15 at one panel and at
+#: two, tolerance 2e-10), and each block then costs half the nodes (measured: 0.26 s against
+#: 0.57 s a block of 256 cells and comparisons); a rod that needs two pays one more compilation
+#: (the one-panel call).
+PROBE_PANELS = 1
+
 #: Panel doublings tried on the host for a cell the batch's panels do not resolve.
 MAX_HOST_REFINEMENTS = 4
 
 
 class Runner:
-    """The compiled cell function of one sweep, and the host-side refinement of single cells."""
+    """The compiled cell function of one sweep, and the host-side refinement of single cells.
+
+    `batch((scenes, comps))` runs a block (at most `chunk_size` cells): with a comparison rod
+    whose structure the scene's can share (`pair_up`), scenes and comparisons are the `2n`
+    members of one call of the one-simulation program (`member_function`: one program to trace
+    and compile, not two), joined on the host (`join_pair`); otherwise one call of the cell
+    function, which simulates both."""
 
     def __init__(self, scheme, t, kappa_limit, tips, chunk, devices):
         self.scheme, self.t, self.kappa_limit, self.tips = scheme, t, kappa_limit, tips
-        self.batch = ChunkedMap(cell_function(scheme, t, kappa_limit, tips), chunk, devices=devices)
+        self.devices = devices
+        self.chunk_size = ChunkedMap(lambda x: x, chunk, devices=devices).chunk_size
+        self._maps = {}
         self._single = {}
+
+    def _map(self, kind):
+        if kind not in self._maps:
+            args = (self.scheme, self.t, self.kappa_limit, self.tips)
+            if kind == "cells":
+                fn, size = cell_function(*args), self.chunk_size
+            else:
+                fn, size = member_function(*args), self.chunk_size * (2 if kind == "pairs" else 1)
+            self._maps[kind] = ChunkedMap(fn, size, devices=self.devices)
+        return self._maps[kind]
+
+    def batch(self, pair):
+        """The cell outputs of a block `(scenes, comps)` (`comps` None: no comparison)."""
+        scenes, comps = pair
+        length = np.asarray(scenes.rod.length)
+        if comps is None:
+            return self._map("members")((scenes, length))
+        n = batch_size(scenes)
+        both = pair_up(scenes, comps, batch=(n,))
+        if both is None:
+            return self._map("cells")((scenes, comps))
+        joined = jax.tree.map(
+            lambda x, y: np.concatenate([np.asarray(x), np.asarray(y)]) if eqx.is_array(x) else x,
+            *both,
+        )
+        # both members of a cell at the cell scene's points
+        out = self._map("pairs")((joined, np.concatenate([length, length])))
+        first, second = take(out, np.arange(n)), take(out, np.arange(n, 2 * n))
+        return join_pair(first, second, np.asarray(scenes.rod.length), np)
 
     def single(self, panels):
         if panels not in self._single:
@@ -113,63 +164,47 @@ def call_size(plan, scheme) -> int:
 
 
 def choose_rule(builder, scheme, t, kappa_limit, tips=False, chunk=None, devices=None, first=None):
-    """(scheme with panels and squarings fixed, panels, squarings, first block's outputs) from
-    the probe cells and a pass over every cell (prefix squarings).
+    """(scheme with panels fixed, panels, the prefix scheme's squarings bound or None, first
+    block's outputs) from the probe cells.
 
     The probe cells are first run through the sweep's own compiled cell function (`runner_for`
-    with `tips`, `chunk` and `devices`, in one process) at the scheme's initial panels, in one
+    with `tips`, `chunk` and `devices`, in one process) at one panel, then two, in one
     call with the cells `first` (the sweep's first block) where they fit: when none of the
     probes needs more panels, that is the rule, the program the sweep runs is the one already
     compiled, and the last item is the outputs of `first` at that rule (else None). Otherwise
     (or with several processes) each probe is simulated alone with automatic refinement, and the
     most panels any needed is the rule.
     """
-    squarings = None
-    if scheme.name == "prefix" and scheme.solver is None and scheme.squarings is None:
-        squarings = _most_squarings(builder)
-        scheme = dataclasses.replace(scheme, squarings=squarings)
+    squarings = scheme.squarings if scheme.name == "prefix" else None
     panels = kept = None
     if getattr(scheme.quadrature, "panels", 0) is None:
-        panels, kept = _batch_probe(builder, scheme, t, kappa_limit, tips, chunk, devices, first)
+        ref = builder.reference
+        initial = scheme.prepared(ref, default_s(ref), concrete=False).quadrature.panels
+        tries = () if initial is None else tuple(sorted({PROBE_PANELS, int(initial)}))
+        for tried in tries:
+            panels, kept = _batch_probe(
+                builder, scheme, tried, t, kappa_limit, tips, chunk, devices, first
+            )
+            if panels is not None:
+                break
         if panels is None:
             panels = _single_probes(builder, scheme, t, kappa_limit)
         scheme = scheme.with_quadrature(panels=panels)
     return scheme, panels, squarings, kept
 
 
-def _most_squarings(builder):
-    """The most squarings of the exponential any cell (or its comparison) needs."""
-    plan = builder.plan
-    need = ChunkedMap(
-        lambda pair: tuple(squarings_needed(x) for x in pair if x is not None),
-        plan.chunk,
-        devices=jax.local_devices()[:1],
-    )
-    k = 0
-    for start in range(0, plan.n_cells, need.chunk_size):
-        cells = np.arange(start, min(plan.n_cells, start + need.chunk_size))
-        scenes, comps, _ = builder.scenes(cells)
-        for arr in need((scenes, comps)):
-            k = max(k, most_squarings(arr))
-    return k
-
-
-def _batch_probe(builder, scheme, t, kappa_limit, tips, chunk, devices, first):
-    """(the scheme's initial panels, the outputs of the cells `first` or None) if every probe
-    cell (and comparison) is resolved there, or needs no refinement (not finite, huge θ), run
-    through the sweep's cell function together with `first` where the call has room; else
+def _batch_probe(builder, scheme, initial, t, kappa_limit, tips, chunk, devices, first):
+    """(`initial`, the outputs of the cells `first` or None) if every probe cell (and
+    comparison) is resolved at `initial` panels, or needs no refinement (not finite, huge θ),
+    run through the sweep's cell function together with `first` where the call has room; else
     (None, None)."""
     if chunk is None or jax.process_count() > 1:
-        return None, None
-    ref = builder.reference
-    initial = scheme.prepared(ref, default_s(ref), concrete=False).quadrature.panels
-    if initial is None:
         return None, None
     runner = runner_for(
         scheme.with_quadrature(panels=initial), t, kappa_limit, tips, chunk, devices
     )
     probes = np.asarray(builder.plan.probe_cells(), dtype=int)
-    n, size = len(probes), runner.batch.chunk_size
+    n, size = len(probes), runner.chunk_size
     extra = None if first is None or n + len(first) > size else np.asarray(first, dtype=int)
     cells = probes if extra is None else np.concatenate([probes, extra])
     kept = None

@@ -1,8 +1,10 @@
 r"""The numbers a sweep stores per cell: computed on the device for a block of cells, then
 reduced on the host to the store's variables.
 
-Per cell (`cell_function`, one compiled program for every block): the scene and its comparison
-rod at the sweep's frames and each cell's default points; then (`block_values`)
+Per cell (`member_function`, one compiled program for every block): the scene and its comparison
+rod at the sweep's frames and each cell's default points, the two as members of one batch where
+they can share a structure (`jaxrod._stack.pair_up`), joined by `join_pair`; then
+(`block_values`)
 
 - `valid`, `model_ok`, `max_abs_theta`, `max_abs_kappa`: from the validity report, with the
   rod-wide structure check ($R$, $\rho$, $B$ positive and finite on 513 points of $[0, L]$ and at
@@ -29,38 +31,29 @@ import numpy as np
 from .._batch import default_s
 from .._stack import member
 
-__all__ = ["cell_function", "store_variables", "block_values"]
+__all__ = ["cell_function", "member_function", "join_pair", "store_variables", "block_values"]
 
 _GRID = 513  # as jaxrod.check_structure
 
 
-def cell_function(scheme, t, kappa_limit, tips):
-    """The per-cell computation (pure): `(scene, compare) -> dict` of numbers and arrays."""
+def member_function(scheme, t, kappa_limit, tips):
+    """One simulation's numbers (pure): `(scene, length) -> dict` (validity, structure check, tip
+    distance, turning, r, theta, and with `tips` the tip path) at the default points of a rod of
+    that length (a comparison rod's at its cell scene's points); `one(scene, s)` is the same
+    function of explicit points."""
     from .. import simulate
     from ..metrics import path_length
 
     outputs = ("r", "theta", "tip")
 
-    def structure_min(scene, s):
-        rod = scene.rod
-        grid = jnp.concatenate([jnp.linspace(0.0, rod.length, _GRID).astype(s.dtype), s])
-        vals = [jax.vmap(f)(grid) for f in (rod.radius, rod.density, rod.bending_stiffness)]
-        vals = jnp.concatenate([jnp.broadcast_to(v, grid.shape) for v in vals])
-        return jnp.where(jnp.all(jnp.isfinite(vals)), jnp.min(vals), -jnp.inf)
-
-    def run(scene, s):
-        return simulate(
+    def one(scene, s):
+        res = simulate(
             scene, scheme, s=s, t=t, outputs=outputs, throw=False, kappa_limit=kappa_limit
         )
-
-    def cell(pair):
-        scene, compare = pair
-        s = default_s(scene)
-        res = run(scene, s)
         theta = res.theta
         out = {
             "validity": res.validity,
-            "structure_min": structure_min(scene, s),
+            "structure_min": _structure_min(scene, s),
             "tip_distance": path_length(res.tip),
             "turning": jnp.max(jnp.max(theta, axis=1) - jnp.min(theta, axis=1)),
             "r": res.r,
@@ -68,16 +61,54 @@ def cell_function(scheme, t, kappa_limit, tips):
         }
         if tips:
             out["tip"] = res.tip
-        if compare is not None:
-            rc = run(compare, s)
-            dist = jnp.sqrt(jnp.sum((res.r - rc.r) ** 2, axis=-1))
-            dist = jnp.where(jnp.isfinite(dist), dist, jnp.inf)
-            out["deviation"] = jnp.max(dist) / scene.rod.length
-            out["compare_validity"] = rc.validity
-            out["compare_structure_min"] = structure_min(compare, s)
         return out
 
+    def member(pair):
+        scene, length = pair
+        n = scene.settings.points + 1
+        return one(scene, jnp.linspace(0.0, length, n).astype(jnp.result_type(float)))
+
+    member.one = one
+    return member
+
+
+def cell_function(scheme, t, kappa_limit, tips):
+    """The per-cell computation (pure): `(scene, compare) -> dict` of numbers and arrays: the
+    scene's `member_function` outputs, joined with its comparison's (`join_pair`) where it has
+    one, both at the scene's points."""
+    one = member_function(scheme, t, kappa_limit, tips).one
+
+    def cell(pair):
+        scene, compare = pair
+        s = default_s(scene)
+        out = one(scene, s)
+        if compare is None:
+            return out
+        return join_pair(out, one(compare, s), scene.rod.length, jnp)
+
     return cell
+
+
+def join_pair(out, cmp, length, xp=np):
+    """A cell's outputs from its scene's (`out`) and its comparison's (`cmp`) `member_function`
+    outputs, single cells (`xp=jnp`, traced) or a block of them (`xp=np`, on the host):
+    `deviation` = max over frames and points of $|r - r_\text{compare}|/L$ (a non-finite
+    distance counts as infinite), the comparison's validity and structure check."""
+    dist = xp.sqrt(xp.sum((out["r"] - cmp["r"]) ** 2, axis=-1))
+    dist = xp.where(xp.isfinite(dist), dist, xp.inf)
+    out = dict(out)
+    out["deviation"] = xp.max(dist, axis=(-2, -1)) / length
+    out["compare_validity"] = cmp["validity"]
+    out["compare_structure_min"] = cmp["structure_min"]
+    return out
+
+
+def _structure_min(scene, s):
+    rod = scene.rod
+    grid = jnp.concatenate([jnp.linspace(0.0, rod.length, _GRID).astype(s.dtype), s])
+    vals = [jax.vmap(f)(grid) for f in (rod.radius, rod.density, rod.bending_stiffness)]
+    vals = jnp.concatenate([jnp.broadcast_to(v, grid.shape) for v in vals])
+    return jnp.where(jnp.all(jnp.isfinite(vals)), jnp.min(vals), -jnp.inf)
 
 
 def _problems(validity, structure_min, label=""):
