@@ -10,7 +10,11 @@ rules of a single fit (patience, rejections, a stalled line search): the host ke
 counts and masks the members that have stopped, so they keep their values while the others go on;
 a phase ends when every member has stopped or at its step limit (`early_stop`). A vmapped step
 costs what its most expensive member costs (every member runs the longest line search of the
-batch), which is why a stalled line search ends a member's phase at once. A group runs at the
+batch), which is why a stalled line search ends a member's phase at once, and why a stopped
+member's line search accepts its first trial (`optax_step`'s `active`: frozen where its search
+stalled, it would otherwise repeat that search of about 20 evaluations at every later step;
+measured on `benchmarks.scale`'s 5 targets, the L-BFGS phase's last 21 steps took 2.4 s each
+against 0.15-0.6 s). A group runs at the
 largest quadrature panel count its targets need.
 
 Progress is checkpointed per group (`DIR/.batch/<group>.npz`) and every finished target writes
@@ -173,7 +177,7 @@ class _GroupFns:
                 def init(problem, params, inner, start=start):
                     return start(params, inner, self.loss(problem, {**params, **inner}))
 
-                def step(problem, carry):
+                def step(problem, carry, active):
                     return polish_step(problem, carry)
 
             else:
@@ -188,16 +192,17 @@ class _GroupFns:
                     def init(problem, params, inner):
                         return start(params, inner, value_and_grad(problem, params, inner))
 
-                    def step(problem, carry):
+                    def step(problem, carry, active):
                         obj = objective_of(problem)
-                        return optax_step(opt, obj, jax.value_and_grad(obj, has_aux=True), carry)
+                        vg = jax.value_and_grad(obj, has_aux=True)
+                        return optax_step(opt, obj, vg, carry, active)
 
                     return init, step
 
                 init, step = fns()
 
             def masked(problem, carry, active, step=step):
-                new = step(problem, carry)
+                new = step(problem, carry, active)
                 return jax.tree.map(lambda a, b: jnp.where(active, a, b), new, carry)
 
             self.phases.append(

@@ -166,23 +166,34 @@ def optax_init(opt, value_and_grad, params, inner) -> Carry:
     return _strong(carry)
 
 
-def optax_step(opt, objective, value_and_grad, carry: Carry) -> Carry:
+def optax_step(opt, objective, value_and_grad, carry: Carry, active=None) -> Carry:
     """One NaN-safe optax step (pure): propose with `opt`, evaluate, accept only if finite.
 
     `objective(params, inner) -> (loss, inner)`; `value_and_grad` its `jax.value_and_grad` with
     `has_aux`. A rejected step shrinks the next proposal by 4, an accepted one lets it grow back.
     The one implementation `Stepper.step` and the vmapped batch fit (`fitting.fit_batch`) share.
+
+    `active` (a boolean scalar, default None: active): False for a member of a vmapped batch that
+    has stopped, whose step `fit_batch` discards. Its optimiser then sees a loss of 0 with a zero
+    gradient, so a line search accepts its first trial: a vmapped search loops until every
+    member's search has ended, and a stopped member frozen where its search stalled (about 20
+    evaluations) would otherwise repeat those evaluations, for every member, at every step.
     """
+    value, grad = carry.loss, carry.grad
+    if active is not None:
+        value = jnp.where(active, value, jnp.zeros_like(value))
+        grad = jax.tree_util.tree_map(lambda g: jnp.where(active, g, jnp.zeros_like(g)), grad)
 
     def value_fn(p):
-        return objective(p, carry.inner)[0]
+        v = objective(p, carry.inner)[0]
+        return v if active is None else jnp.where(active, v, jnp.zeros_like(v))
 
     updates, new_state = opt.update(
-        carry.grad,
+        grad,
         carry.opt_state,
         carry.params,
-        value=carry.loss,
-        grad=carry.grad,
+        value=value,
+        grad=grad,
         value_fn=value_fn,
     )
     updates = jax.tree_util.tree_map(lambda u: carry.scale * u, updates)
