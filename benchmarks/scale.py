@@ -37,9 +37,19 @@ import sys, json, time
 import numpy as np
 from jaxrod.io import configure_application
 configure_application()  # float64 and the compilation cache ($JAXROD_CACHE_DIR), as the CLI does
+import jaxrod
 from jaxrod.io import read_scene
 from jaxrod.pipeline import run_scene
 n_e, n_p = int(sys.argv[1]), int(sys.argv[2])
+if len(sys.argv) > 3:  # every simulation at this many panels (the sweep's rule), not refined
+    simulate, panels = jaxrod.simulate, int(sys.argv[3])
+
+    def fixed(scene, scheme=None, **kw):
+        scheme = scene.settings.scheme if scheme is None else scheme
+        scheme = jaxrod.as_scheme(scheme)
+        return simulate(scene, scheme.with_quadrature(panels=panels), **kw)
+
+    jaxrod.simulate = fixed
 spec = read_scene("fig5.4").replace_solve(points=60, frames=32, scheme="prefix")
 out = []
 for E in np.geomspace(1e3, 1e5, n_e):
@@ -99,6 +109,13 @@ def bench_sweep(n_e, n_p, tmp):
     loop_cold = _rss(loop, caches["loop"])[0]
     warm = _rss(_sweep_cmd(n_e, n_p, os.path.join(tmp, f"w{n_e}x{n_p}.zarr")), caches["sweep"])[0]
     loop_warm = _rss(loop, caches["loop"])[0]
+    # the loop at the sweep's own panel count (the sweep probes its cells and takes the fewest
+    # panels that resolve them; `simulate` alone starts at the scheme's initial count)
+    import zarr
+
+    store = zarr.open_group(os.path.join(tmp, f"s{n_e}x{n_p}.zarr"), mode="r")
+    panels = int(store.attrs["quad_panels"])
+    same = _rss([*loop, str(panels)], os.path.join(tmp, f"cache-loop{panels}-{n_e}x{n_p}"))[0]
     return {
         "what": "sweep",
         "cells": n_e * n_p,
@@ -108,6 +125,9 @@ def bench_sweep(n_e, n_p, tmp):
         "sweep_warm_s": warm,
         "loop_warm_s": loop_warm,
         "speedup_warm": loop_warm / warm,
+        "sweep_panels": panels,
+        "loop_same_panels_s": same,
+        "speedup_same_panels": same / cold,
         "target": ">= 3x at 1024 cells",
     }
 
@@ -234,8 +254,14 @@ def main(argv=None) -> int:
                 f"{r['loop_s']:.1f} s: {r['speedup']:.2f}x (target {r['target']})"
                 + (
                     f"; warm cache {r['sweep_warm_s']:.1f} s vs {r['loop_warm_s']:.1f} s: "
-                    f"{r['speedup_warm']:.2f}x."
+                    f"{r['speedup_warm']:.2f}x"
                     if "speedup_warm" in r
+                    else ""
+                )
+                + (
+                    f"; the loop at the sweep's {r['sweep_panels']} panel(s) "
+                    f"{r['loop_same_panels_s']:.1f} s: {r['speedup_same_panels']:.2f}x."
+                    if "speedup_same_panels" in r
                     else "."
                 )
             )
