@@ -141,10 +141,13 @@ def most_squarings(k) -> int:
     return int(np.max(np.where(np.isfinite(k), k, 24)))
 
 
-def default_s(scene):
-    """A scene's default output points, `linspace(0, L, points + 1)` (pure, vmappable)."""
+def default_s(scene, length=None):
+    """A scene's default output points, `linspace(0, L, points + 1)` (pure, vmappable); with
+    `length`, the same number of points on `[0, length]` instead (a sweep's comparison rod at its
+    cell scene's points)."""
     dtype = jnp.result_type(float)
-    return jnp.linspace(0.0, scene.rod.length, scene.settings.points + 1).astype(dtype)
+    length = scene.rod.length if length is None else length
+    return jnp.linspace(0.0, length, scene.settings.points + 1).astype(dtype)
 
 
 def batch_scheme(scheme, scenes, run, *, s, t, probe, chunk_size, devices):

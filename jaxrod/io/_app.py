@@ -95,7 +95,7 @@ def fast_cpu_compilation() -> bool:
     """Compile for the CPU with XLA's classic loop emitters instead of its newer fusion emitters
     (`--xla_cpu_use_fusion_emitters=false` in `XLA_FLAGS`).
 
-    jaxrod's programs compile 1.4-1.9x faster so and run as fast or faster, with the same values
+    jaxrod's programs compile 1.4-1.9x faster and run as fast or faster, with the same values
     (measured with jaxlib 0.10.2 on 2 cores: the sweep's cell program 2.9 s -> 2.0 s to compile,
     0.48 -> 0.43 s a block; `jaxrod simulate appendix` cold 3.7 s -> 2.6 s; the seed scene warm
     4.2 -> 3.9 ms continuous, 9.9 -> 9.2 ms prefix; outputs equal to the bit on those runs). GPUs

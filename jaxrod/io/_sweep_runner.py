@@ -94,7 +94,7 @@ class Runner:
         # both members of a cell at the cell scene's points
         out = self._map("pairs")((joined, np.concatenate([length, length])))
         first, second = take(out, np.arange(n)), take(out, np.arange(n, 2 * n))
-        return join_pair(first, second, np.asarray(scenes.rod.length), np)
+        return join_pair(first, second, length, np)
 
     def single(self, panels):
         if panels not in self._single:

@@ -65,8 +65,7 @@ def member_function(scheme, t, kappa_limit, tips):
 
     def member(pair):
         scene, length = pair
-        n = scene.settings.points + 1
-        return one(scene, jnp.linspace(0.0, length, n).astype(jnp.result_type(float)))
+        return one(scene, default_s(scene, length))
 
     member.one = one
     return member
