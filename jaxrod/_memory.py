@@ -15,6 +15,7 @@ import math
 import os
 
 from ._quadrature import _UNROLLED_TERMS, GaussPanels
+from ._scheme import unbound
 
 #: Temporaries XLA keeps beside the arrays a formula counts (copies, fused intermediates).
 OVERHEAD = 2.0
@@ -100,7 +101,7 @@ def memory_estimate(scene, scheme, n_points: int, n_frames: int, outputs) -> Mem
         saves = N + g + gk + 1
         fixed = saves * distinct * 16 * word + (g + gk + 2 * N) * modes * 2 * word
         # the kept interpolant: y0, y1 and 14 stages (Dopri8) of 16 entries per step
-        fixed += (scheme.dense_budget(concrete=False) or 0) * 16 * 16 * distinct * word
+        fixed += (unbound(scheme, "dense_budget")(concrete=False) or 0) * 16 * 16 * distinct * word
         reduced = N + 1
     else:
         np_ = N + 1

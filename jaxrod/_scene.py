@@ -339,15 +339,27 @@ class Scene(eqx.Module):
 CHECK_POINTS = 513
 
 
+#: What `check_structure` reads, in the order its rows come back.
+_SCALARS = ("length", "youngs_modulus", "P")
+
+
 @stored_jit
-def _structure_values(rod, grid):
-    out = {
-        "radius": jax.vmap(rod.radius)(grid),
-        "density": jax.vmap(rod.density)(grid),
-    }
+def _structure_values(rod, P, s):
+    """`(names, (3 + k, G) values, (G,) points)`: `length`, `youngs_modulus`, `P` (broadcast),
+    then each sampled profile at `CHECK_POINTS` points spread over [0, L] followed by `s`; one
+    program and one transfer (a warm simulation's host work is a fraction of a millisecond)."""
+    dtype = jnp.result_type(float)
+    L = jnp.asarray(rod.length, dtype)
+    points = jnp.linspace(0.0, 1.0, CHECK_POINTS, dtype=dtype) * L
+    if s is not None:
+        points = jnp.concatenate([points, s.astype(dtype)])
+    names = _SCALARS + ("radius", "density")
+    rows = [L, rod.youngs_modulus, P, jax.vmap(rod.radius)(points), jax.vmap(rod.density)(points)]
     if rod.stiffness is not None:  # else B = E pi R^4 / 4 > 0 follows from E, R > 0
-        out["stiffness"] = jax.vmap(rod.stiffness)(grid)
-    return out
+        names += ("stiffness",)
+        rows.append(jax.vmap(rod.stiffness)(points))
+    values = jnp.stack([jnp.broadcast_to(jnp.asarray(v, dtype), points.shape) for v in rows])
+    return names, values, points
 
 
 def check_structure(scene: Scene, s=None) -> None:
@@ -360,26 +372,21 @@ def check_structure(scene: Scene, s=None) -> None:
     Raises:
         ValueError: naming the parameter, the point and the value.
     """
-    rod = scene.rod
-    for name, value in [
-        ("length", rod.length),
-        ("youngs_modulus", rod.youngs_modulus),
-        ("P", scene.drive.P),
-    ]:
-        v = float(value)
-        if not (math.isfinite(v) and v > 0):
-            raise ValueError(f"`{name}` must be positive and finite, got {v!r}.")
-    L = float(rod.length)
-    grid = np.linspace(0.0, L, CHECK_POINTS)
-    if s is not None:
-        grid = np.unique(np.concatenate([grid, np.asarray(s, float)]))
-    values = _structure_values(rod, jnp.asarray(grid))
-    for name, v in values.items():
-        v = np.broadcast_to(np.asarray(v, float), grid.shape)
-        bad = ~(np.isfinite(v) & (v > 0))
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise ValueError(
-                f"`{name}` must be positive and finite on the whole rod [0, {L:g}], got "
-                f"{name}({float(grid[i]):.6g}) = {float(v[i]):.6g}."
-            )
+    s = None if s is None else jnp.asarray(np.asarray(s, float).reshape(-1))
+    names, values, points = _structure_values(scene.rod, scene.drive.P, s)
+    values, points = np.asarray(values), np.asarray(points)
+    bad = ~(np.isfinite(values) & (values > 0))
+    if not bad.any():
+        return
+    k = int(np.argmax(bad.any(axis=1)))  # the first failing quantity, in `names` order
+    name, v = names[k], values[k]
+    if name in _SCALARS:
+        raise ValueError(f"`{name}` must be positive and finite, got {float(v[0])!r}.")
+    i = int(np.argmin(np.where(bad[k], points, np.inf)))  # the failing point nearest the base
+    if not np.isfinite(points[i]):
+        i = int(np.argmax(bad[k]))
+    L = float(values[0, 0])
+    raise ValueError(
+        f"`{name}` must be positive and finite on the whole rod [0, {L:g}], got "
+        f"{name}({float(points[i]):.6g}) = {float(v[i]):.6g}."
+    )

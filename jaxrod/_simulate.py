@@ -36,6 +36,7 @@ from ._scheme import (
     frames,
     outputs_finite,
     quadrature_check,
+    unbound,
 )
 from ._validity import SimulationError, Validity
 
@@ -78,13 +79,19 @@ def as_scheme(scheme) -> AbstractScheme:
     if isinstance(scheme, AbstractScheme):
         return scheme
     check_choice(scheme, "scheme", SCHEMES)
-    if scheme == "continuous":  # imported here: a prefix-only run never imports diffrax
-        from ._continuous import Continuous
+    default = _DEFAULT_SCHEMES.get(scheme)
+    if default is None:
+        if scheme == "continuous":  # imported here: a prefix-only run never imports diffrax
+            from ._continuous import Continuous as cls
+        else:
+            from ._prefix import Prefix as cls
+        default = _DEFAULT_SCHEMES[scheme] = cls()
+    return default
 
-        return Continuous()
-    from ._prefix import Prefix
 
-    return Prefix()
+#: One default scheme object per name (immutable, so shared: later calls find what was derived
+#: from it by its identity, `derived_for_run`).
+_DEFAULT_SCHEMES: dict = {}
 
 
 def resolve_options(settings, scheme, amplitude, outputs):
@@ -312,7 +319,7 @@ def _refine(scene, scheme, s, t, outputs, amplitude):
     refinements = 0
     while True:
         sp, (err_arr, f, direct, finite) = _spatial_checked(scene, scheme, s, t, outputs, amplitude)
-        if (other := scheme.fallback(sp)) is not None:
+        if (other := unbound(scheme, "fallback")(sp)) is not None:
             scheme = other  # the same rule, its solve repeated another way
             continue
         if sp.nodes is None:
@@ -378,8 +385,8 @@ def _run(
         sp = _spatial(scene, scheme, s, outputs, amplitude)
     time = scheme.time
     if sp.nodes is not None:
-        time = time.resolved(sp, int(t.shape[0])) if concrete else time.traced(sp, int(t.shape[0]))
-    kind, nodes, panels = scheme.quadrature_summary()
+        time = unbound(time, "resolved" if concrete else "traced")(sp, int(t.shape[0]))
+    kind, nodes, panels = unbound(scheme, "quadrature_summary")()
     if sp.nodes is None:
         kind, nodes, panels = "none", 0, 0
     info = (scheme.name, kind, nodes, panels, refinements, getattr(scheme.quadrature, "tol", None))

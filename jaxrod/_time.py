@@ -20,11 +20,13 @@ from __future__ import annotations
 
 import abc
 import fractions
+import functools
 import math
 from collections.abc import Callable
 from typing import Any, ClassVar, NamedTuple
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -198,10 +200,20 @@ def bessel_j(amplitude, orders: int):
     one is not).
     """
     a = jnp.asarray(amplitude)
-    dtype = a.dtype
     big = a >= _SERIES_BELOW
-    # power series, for the small amplitudes
-    half = jnp.where(big, 0.0, a) / 2
+    series = _bessel_series(jnp.where(big, 0.0, a), orders)
+    # The recurrence only where some amplitude needs it (a scalar `cond`: under `vmap` both run)
+    return jax.lax.cond(
+        jnp.any(big),
+        lambda: jnp.where(big[..., None], _bessel_miller(a, orders), series),
+        lambda: series,
+    )
+
+
+def _bessel_series(a, orders):
+    """The power series of `bessel_j` (amplitudes below `_SERIES_BELOW`)."""
+    dtype = a.dtype
+    half = a / 2
     x = half * half
     n = jnp.arange(orders, dtype=dtype).reshape((1,) * a.ndim + (orders,))
     lead = [jnp.ones_like(a)]
@@ -211,9 +223,12 @@ def bessel_j(amplitude, orders: int):
     acc = jnp.ones_like(lead)
     for k in range(_SERIES_TERMS, 0, -1):  # Horner: 1 - x/(1(n+1)) (1 - x/(2(n+2)) (...))
         acc = 1.0 - x[..., None] / (k * (n + k)) * acc
-    series = lead * acc
-    # Miller's recurrence, for the large ones
-    inv = 2.0 / jnp.where(big, a, _SERIES_BELOW)
+    return lead * acc
+
+
+def _bessel_miller(a, orders):
+    """Miller's recurrence of `bessel_j` (amplitudes from `_SERIES_BELOW` up)."""
+    inv = 2.0 / jnp.where(a >= _SERIES_BELOW, a, _SERIES_BELOW)
     top = orders + _MILLER_EXTRA
     upper, cur = jnp.zeros_like(a), jnp.full_like(a, 1e-30)
     values = [None] * orders
@@ -225,8 +240,7 @@ def bessel_j(amplitude, orders: int):
             even = even + cur
         upper, cur = cur, m * inv * cur - upper
     values[0] = cur
-    miller = jnp.stack(values, axis=-1) / (cur + 2.0 * even)[..., None]
-    return jnp.where(big[..., None], miller, series)
+    return jnp.stack(values, axis=-1) / (cur + 2.0 * even)[..., None]
 
 
 class Spectral(AbstractTimeEvaluation):
@@ -280,7 +294,7 @@ class Spectral(AbstractTimeEvaluation):
         if series is None:
             h = harmonics(spatial.m)
             series = h is not None and len(h[1]) == 1 and m <= BESSEL_MAX_SAMPLES
-        return Spectral(m, series)
+        return _spectral(m, series)
 
     def traced(self, spatial, t_count):
         # Under a transformation (grad, vmap, jit) sampling: the series' recurrences, unrolled,
@@ -399,6 +413,13 @@ class Spectral(AbstractTimeEvaluation):
         return jnp.max(jnp.sqrt(jnp.sum(d**2, axis=-1)))
 
 
+@functools.lru_cache(maxsize=64)
+def _spectral(samples, series):
+    """`Spectral(samples, series)`, one object for each (an immutable module: building one costs
+    about 10 us of a warm run's host work)."""
+    return Spectral(samples, series)
+
+
 #: The spectral sample count `Auto` uses under a transformation (where it cannot be chosen from
 #: the data): enough for a single mode up to |theta| ~ 20 rad; beyond, the error estimate says so.
 TRACED_SAMPLES = 64
@@ -425,7 +446,7 @@ class Auto(AbstractTimeEvaluation):
         m = _size_class(m)
         if m is None or 2 * m > t_count:
             return Direct()
-        return Spectral(m).resolved(spatial, t_count)
+        return Spectral.resolved(_spectral(m, None), spatial, t_count)
 
     def directions(self, t, spatial):
         return Direct().directions(t, spatial)

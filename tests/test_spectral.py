@@ -115,9 +115,11 @@ def test_bessel_values():
     from jaxrod._time import bessel_j
 
     a = np.array([0.0, 1e-300, 1e-12, 1e-3, 0.5, 1.0, 1.999, 2.0, 2.001, 3.7, 10.0, 31.0, 60.0])
-    got = np.asarray(bessel_j(jnp.asarray(a), 97))
-    want = sps.jv(np.arange(97)[None, :], a[:, None])
-    assert np.max(np.abs(got - want)) <= 256 * np.finfo(float).eps
+    # all of them, and each branch alone (the recurrence runs only where an amplitude needs it)
+    for part in (a, a[a < 2], a[a >= 2]):
+        got = np.asarray(bessel_j(jnp.asarray(part), 97))
+        want = sps.jv(np.arange(97)[None, :], part[:, None])
+        assert np.max(np.abs(got - want)) <= 256 * np.finfo(float).eps
 
 
 @pytest.mark.parametrize("series", [None, False])
