@@ -50,6 +50,7 @@ import numpy as np
 
 import jaxrod
 from benchmarks import _bench, scenes, seed_baseline  # _bench enables x64
+from jaxrod._trig import sincos
 from jaxrod.io import keep_freed_memory
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -60,10 +61,18 @@ def warm_ms(fn, repeats=15):
     return _bench.timed(fn, repeats=repeats, max_seconds=6.0)
 
 
-def cos_sin_limit(repeats=30):
+def cos_sin_limit(repeats=30, own=False):
+    """The limit: jitted `jnp.cos` and `jnp.sin` of a 368 x 601 array (the issue's definition), or
+    with `own`, jaxrod's vectorised `sincos` of the same array (`jaxrod._trig`: XLA's CPU cos and
+    sin go through the C library one value at a time, so the limit as defined is no floor for
+    jaxrod, which uses its own)."""
     x = jnp.asarray(np.random.default_rng(0).uniform(-3, 3, (368, 601)))
-    f = jax.jit(lambda x: (jnp.cos(x), jnp.sin(x)))
+    f = jax.jit(sincos if own else (lambda x: (jnp.cos(x), jnp.sin(x))))
     return warm_ms(lambda: f(x), repeats).warm
+
+
+def both_limits(repeats):
+    return cos_sin_limit(repeats), cos_sin_limit(repeats, own=True)
 
 
 def scene_rows(limit, names, repeats):
@@ -125,7 +134,8 @@ def paired_rows(rounds=7, repeats=10):
     so a ratio of two numbers taken minutes apart is mostly that drift; one taken side by side
     is not."""
     sc = _bench.to_jaxrod(scenes.get("appendix_literal"))
-    limits, times = _side_by_side(sc, lambda: cos_sin_limit(2 * repeats), rounds, repeats)
+    both, times = _side_by_side(sc, lambda: both_limits(2 * repeats), rounds, repeats)
+    limits, own = both[:, 0], both[:, 1]
     rows = []
     for scheme, t in times.items():
         median, low, high = _spread(t / limits)
@@ -140,6 +150,8 @@ def paired_rows(rounds=7, repeats=10):
                 median_s=float(np.median(t)),
                 limit_median_s=float(np.median(limits)),
                 limit_range_s=[float(np.min(limits)), float(np.max(limits))],
+                own_limit_median_s=float(np.median(own)),
+                median_ratio_own=float(np.median(t / own)),
                 target="<= 2x" if scheme == "continuous" else "<= 4x",
             )
         )
@@ -369,13 +381,15 @@ def startup_rows(runs=3):
     return rows
 
 
-def write(records, limit, elapsed):
+def write(records, limit, own, elapsed):
     out = _bench.RESULTS / "performance"
     _bench.write_jsonl(out.with_suffix(".jsonl"), records)
     lines = [
         "# Performance targets (benchmarks/performance.py)",
         "",
-        f"cos/sin limit (jitted cos and sin of a 368 x 601 array): **{limit * 1e3:.2f} ms**",
+        f"cos/sin limit (jitted cos and sin of a 368 x 601 array): **{limit * 1e3:.2f} ms**; "
+        f"jaxrod's own vectorised `sincos` of the same array: {own * 1e3:.2f} ms (every ratio to "
+        "'the limit' below is to the first, as the issue defines it)",
         "",
         "## Scenes at 601 points x 368 frames (warm, median)",
         "",
@@ -421,6 +435,8 @@ def write(records, limit, elapsed):
                 "median s",
                 "limit median s",
                 "target",
+                "sincos median s",
+                "x sincos",
             ],
             [
                 "scheme",
@@ -431,6 +447,8 @@ def write(records, limit, elapsed):
                 "median_s",
                 "limit_median_s",
                 "target",
+                "own_limit_median_s",
+                "median_ratio_own",
             ],
         ),
         (
@@ -514,7 +532,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     repeats = 5 if args.quick else 15
-    limit = cos_sin_limit()
+    limit, own = both_limits(30)
     names = SCENES[:2] if args.quick else SCENES
     records = scene_rows(limit, names, repeats)
     records += paired_rows(rounds=3 if args.quick else 7)
@@ -527,7 +545,7 @@ def main(argv=None):
     records += hang_rows()
     records += startup_rows(2 if args.quick else 3)
     records += frames_rows(repeats, allocator="kept")  # process-wide: last
-    write(records, limit, time.perf_counter() - t0)
+    write(records, limit, own, time.perf_counter() - t0)
 
 
 if __name__ == "__main__":

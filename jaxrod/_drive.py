@@ -17,6 +17,7 @@ import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
 from . import _ode
+from ._trig import sincos
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,7 +122,7 @@ def rows(phi, table: ModeTable, y0, row: int):
 def phases(t, omega_modes):
     """`(T, n_modes, 2)`: cos and sin of each mode's phase $\\omega_k t$."""
     ph = t[:, None] * omega_modes[None, :]
-    return jnp.stack([jnp.cos(ph), jnp.sin(ph)], axis=-1)
+    return jnp.stack(sincos(ph), axis=-1)
 
 
 @jax.custom_jvp

@@ -22,6 +22,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._trig import sincos
+
 
 class GaussPanels(eqx.Module):
     r"""Composite Gauss–Legendre panels, with a Gauss–Kronrod error estimate.
@@ -139,10 +141,7 @@ def integrate_direction(theta, weights):
     r"""$\sum_j w_j (\cos\theta_j, \sin\theta_j)$ over the last axis: `(..., 2)`.
 
     `weights`: `(nodes,)` (the same for every row) or the shape of `theta`'s trailing axes."""
-    return jnp.stack(
-        [weighted_sum(weights, f(theta), 1) for f in (jnp.cos, jnp.sin)],
-        axis=-1,
-    )
+    return jnp.stack([weighted_sum(weights, f, 1) for f in sincos(theta)], axis=-1)
 
 
 #: Up to this many terms, `weighted_sum` adds the terms one by one.
@@ -315,7 +314,7 @@ class PanelLayout(eqx.Module):
         """
         o, p, k = self.weights.shape
         f = theta_gauss.shape[0]
-        cos_sin = (jnp.cos(theta_gauss), jnp.sin(theta_gauss))
+        cos_sin = sincos(theta_gauss)
         err = kronrod_error(
             tuple(v.reshape(f, o, p, k) for v in cos_sin),
             theta_kronrod.reshape(f, o, p, k + 1),
@@ -344,7 +343,7 @@ class GridLayout(eqx.Module):
         """max over frames of the summed |order - low| interval differences (an error bound of the
         running integral at the tip), and the reduced directions at these frames,
         `(F, N + 1, 2)`, from the same cos/sin."""
-        cos_sin = (jnp.cos(theta_grid), jnp.sin(theta_grid))
+        cos_sin = sincos(theta_grid)
         hi = [grid_apply(x, self.w_hi, self.order) for x in cos_sin]
         diff = [h - grid_apply(x, self.w_lo, self.low) for h, x in zip(hi, cos_sin, strict=True)]
         q = diff[0] ** 2 + diff[1] ** 2

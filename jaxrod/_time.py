@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._drive import far_below_overflow, phases, theta_series
+from ._trig import sincos
 
 #: Harmonic numbers above this make a drive count as non-periodic for the spectral evaluation.
 MAX_HARMONIC = 64
@@ -113,7 +114,7 @@ class Direct(AbstractTimeEvaluation):
     def directions(self, t, spatial):
         th = spatial.theta0 + theta_series(phases(t, spatial.omega_modes), spatial.nodes)  # (T, G)
         reduce = spatial.layout.reduce
-        dirs = jnp.stack([reduce(jnp.cos(th)), reduce(jnp.sin(th))], axis=-1)
+        dirs = jnp.stack([reduce(v) for v in sincos(th)], axis=-1)
         return dirs, jnp.max(jnp.abs(th), axis=1), jnp.zeros((), th.dtype)
 
 
@@ -324,7 +325,7 @@ class Spectral(AbstractTimeEvaluation):
         re = reduce(jnp.moveaxis(jn * jnp.stack(pr, axis=-1), -1, 0))  # (K, O)
         im = reduce(jnp.moveaxis(jn * jnp.stack(pi, axis=-1), -1, 0))
         shift = spatial.theta0 + (np.pi / 2) * jnp.arange(K, dtype=dtype)
-        c, s = jnp.cos(shift)[:, None], jnp.sin(shift)[:, None]
+        c, s = (v[:, None] for v in sincos(shift))
         return (re * c) + 1j * (im * c), (re * s) + 1j * (im * s)
 
     def _coefficients(self, spatial):
@@ -351,7 +352,7 @@ class Spectral(AbstractTimeEvaluation):
             trig = jnp.asarray(np.stack([np.cos(ph), np.sin(ph)], axis=-1), dtype)  # (M, k, 2)
             th = spatial.theta0 + theta_series(trig, spatial.nodes)  # (M, G)
             reduce = spatial.layout.reduce
-            rc, rs = reduce(jnp.cos(th)), reduce(jnp.sin(th))  # (M, O) each
+            rc, rs = (reduce(v) for v in sincos(th))  # (M, O) each
             fc, fs = jnp.fft.rfft(rc, axis=0) / M, jnp.fft.rfft(rs, axis=0) / M  # (K, O)
             if M % 2 == 0:  # the Nyquist bin holds the harmonic M/2 and its alias -M/2
                 w[-1] = 1.0
@@ -374,7 +375,7 @@ class Spectral(AbstractTimeEvaluation):
     def _basis(t, w0, K):
         """`(T, 2K)`: cos and sin of each retained harmonic at the frames (column 0 is 1)."""
         arg = t[:, None] * (w0 * jnp.arange(K, dtype=t.dtype))[None, :]  # (T, K)
-        return jnp.concatenate([jnp.cos(arg), jnp.sin(arg)], axis=1)
+        return jnp.concatenate(sincos(arg), axis=1)
 
     @staticmethod
     def _product(basis, coef):
