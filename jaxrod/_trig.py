@@ -4,17 +4,18 @@ XLA's CPU backend computes `cos` and `sin` of float64 arrays one element at a ti
 library, each with its own argument reduction: on the benchmark machine one pair costs about 13 ns,
 the largest share of a simulation's time. `sincos` reduces the argument once (Cody and Waite's
 three-part $\pi/2$, as in fdlibm, exact for $|x| \le 2^{20}\pi/2$), evaluates Cephes' minimax
-polynomials for both on $[-\pi/4, \pi/4]$ (relative error below $2^{-53}$ there) and picks the
-quadrant by selects, all in elementwise arithmetic that XLA vectorises and fuses with what computes
-$x$: about ten times faster (measured: 0.30 ms against 3.0 ms for 368 x 601 values), within about
-one unit in the last place of the C library's values (`tests/test_trig.py`).
+polynomials for both on $[-\pi/4, \pi/4]$ and picks the quadrant by selects, all in elementwise
+arithmetic that XLA vectorises and fuses with what computes $x$: 6-10x faster (measured: 0.30-0.51
+ms against 2.8-3.4 ms for 368 x 601 values), within 2 units in the last place of the C library's
+values and 1 eps absolute (`tests/test_trig.py`).
 
 Beyond $2^{20}\pi/2$ the argument is first reduced by $2\pi$ in plain arithmetic, with an error of
 the order of $|x|\varepsilon$: the rounding error that $x$ itself carries there. (jaxrod's validity
 report already flags any $|\theta|$ that large: $\cos\theta$ has no correct digits left to compute.)
-Other dtypes, and arrays of fewer than `OWN_FROM` values (where compiling the polynomials costs
-more than they save), use `jnp.cos` and `jnp.sin`: the choice is static, by shape (under `vmap`,
-a member's). The derivative is exact: $(-\sin x, \cos x)\,dx$.
+Other dtypes, and arrays of fewer than `OWN_FROM` values per frame (per index of the first axis,
+where compiling the polynomials costs more than they save), use `jnp.cos` and `jnp.sin`: the
+choice is static, by shape (under `vmap`, a member's), and does not depend on the frame count.
+The derivative is exact: $(-\sin x, \cos x)\,dx$.
 """
 
 from __future__ import annotations
@@ -30,9 +31,11 @@ _PIO2_2 = 6.07710050630396597660e-11
 _PIO2_2T = 2.02226624879595063154e-21
 #: Up to here the three-part reduction is exact (|k| <= 2^20).
 MEDIUM = 2.0**20 * (np.pi / 2)
-#: Arrays of fewer values use `jnp.cos` and `jnp.sin`: compiling the polynomials costs about 20 ms
-#: a use, more than they save on a small array (about 11 ns a value).
-OWN_FROM = 16384
+#: Arrays with fewer values per frame (per index of the first axis; a 1-d array counts whole) use
+#: `jnp.cos` and `jnp.sin`: compiling the polynomials costs about 20 ms a use, more than they save
+#: on a small array (about 11 ns a value). Decided per frame, so that frames evaluated in chunks
+#: get the very values of frames evaluated at once.
+OWN_FROM = 1536
 # Cephes sin.c: sin r = r + r z S(z), cos r = 1 - z/2 + z^2 C(z), z = r^2, |r| <= pi/4
 _SIN = (
     1.58962301576546568060e-10,
@@ -63,7 +66,8 @@ def _horner(z, coefficients):
 def sincos(x):
     """`(cos x, sin x)`, elementwise (see the module's docstring)."""
     x = jnp.asarray(x)
-    if x.dtype != jnp.float64 or x.size < OWN_FROM:
+    per_frame = x.size // x.shape[0] if x.ndim >= 2 and x.shape[0] else x.size
+    if x.dtype != jnp.float64 or per_frame < OWN_FROM:
         return jnp.cos(x), jnp.sin(x)
     x = jnp.where(jnp.abs(x) > MEDIUM, x - (2 * np.pi) * jnp.round(x / (2 * np.pi)), x)
     k = jnp.round(x * (2 / np.pi))

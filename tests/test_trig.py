@@ -67,3 +67,17 @@ def test_float32_and_small_arrays_use_cos_and_sin(dtype, size):
     assert c.dtype == dtype
     np.testing.assert_array_equal(np.asarray(c), np.asarray(jnp.cos(x)))
     np.testing.assert_array_equal(np.asarray(s), np.asarray(jnp.sin(x)))
+
+
+def test_the_choice_is_per_frame():
+    """Frames evaluated in chunks get the values of frames evaluated at once (`jaxrod.simulate`
+    chunks its frames to fit a memory budget): a row of a (T, G) array is the same bits whatever
+    T, on both sides of `OWN_FROM`."""
+    rng = np.random.default_rng(5)
+    for g in (OWN_FROM - 1, OWN_FROM):
+        x = jnp.asarray(rng.uniform(-4, 4, (40, g)))
+        whole = sincos(x)
+        for lo, hi in ((0, 1), (3, 9), (39, 40)):
+            part = sincos(x[lo:hi])
+            for a, b in zip(part, whole, strict=True):
+                np.testing.assert_array_equal(np.asarray(a), np.asarray(b)[lo:hi])
