@@ -69,6 +69,12 @@ def sincos(x):
     per_frame = x.size // x.shape[0] if x.ndim >= 2 and x.shape[0] else x.size
     if x.dtype != jnp.float64 or per_frame < OWN_FROM:
         return jnp.cos(x), jnp.sin(x)
+    return polynomial_sincos(x)
+
+
+def polynomial_sincos(x):
+    """`(cos x, sin x)` of a float64 array by the reduction and polynomials, whatever its size
+    (what `sincos` runs on arrays of `OWN_FROM` values a frame and more; forward only)."""
     x = jnp.where(jnp.abs(x) > MEDIUM, x - (2 * np.pi) * jnp.round(x / (2 * np.pi)), x)
     k = jnp.round(x * (2 / np.pi))
     r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_2T
