@@ -12,8 +12,9 @@ Every time comes with its error against the independent reference (benchmarks/re
    once against the scene table's times, and side by side in 5 rounds (`seed_paired`: the seed
    and both schemes in each round, the median of the rounds' speed-ups);
 3. 10x the frames (3,680) against 368 (target: <= 4x the time), with glibc's default allocator
-   settings and, last (the setting is process-wide), with freed memory kept for reuse as the
-   command line sets it (`jaxrod.io.keep_freed_memory`);
+   settings and, in a process of its own (the setting is process-wide and must come before
+   JAX's threads start), with freed memory kept for reuse as the command line sets it
+   (`jaxrod.io.keep_freed_memory`);
 4. the gradient of a tip-path loss against its forward pass, both schemes (target: <= 4x);
 5. refinement: the panel doublings a scene needs and what each costs (compilation);
 6. the prefix scheme at 24, 32 and 48 panels, 20 repetitions each, in a subprocess with a timeout
@@ -51,7 +52,6 @@ import numpy as np
 import jaxrod
 from benchmarks import _bench, scenes, seed_baseline  # _bench enables x64
 from jaxrod._trig import polynomial_sincos
-from jaxrod.io import keep_freed_memory
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SCENES = ("appendix_literal", "appendix", "uniform", "taper", "sinusoidal", "antenna")
@@ -218,11 +218,28 @@ def seed_paired_rows(rounds=5, repeats=10):
 
 def frames_rows(repeats, allocator="default"):
     """368 against 3,680 frames of the seed scene, both schemes. `allocator`: `"default"`
-    (glibc's own settings, as a plain Python process has them) or `"kept"` (after
+    (glibc's own settings, as a plain Python process has them) or `"kept"` (with
     `jaxrod.io.keep_freed_memory()`, as the command line and `configure_application()` set it:
-    freed memory kept for the next outputs; process-wide, so measured last)."""
-    if allocator == "kept" and not keep_freed_memory():
-        return []
+    freed memory kept for the next outputs; process-wide, and to act on XLA's threads it must
+    come before JAX's first computation, so it is measured in a fresh process)."""
+    if allocator == "kept":
+        code = (
+            "from jaxrod.io import keep_freed_memory\n"
+            "if keep_freed_memory():\n"
+            "    import json\n"
+            "    from benchmarks import performance\n"
+            f"    for row in performance.frames_rows({int(repeats)}, 'in-process-kept'):\n"
+            "        print('ROW', json.dumps(row))\n"
+        )
+        out = subprocess.run(
+            [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=600
+        )
+        if out.returncode != 0:
+            raise RuntimeError(f"the kept-allocator frames run failed:\n{out.stderr[-2000:]}")
+        rows = [json.loads(line[4:]) for line in out.stdout.splitlines() if line[:4] == "ROW "]
+        for row in rows:
+            print(row, flush=True)
+        return rows
     spec = scenes.get("appendix_literal")
     sc = _bench.to_jaxrod(spec)
     rows = []
@@ -236,7 +253,7 @@ def frames_rows(repeats, allocator="default"):
             dict(
                 part="frames",
                 scheme=scheme,
-                allocator=allocator,
+                allocator="kept" if allocator == "in-process-kept" else allocator,
                 t368_s=times[368][0],
                 t3680_s=times[3680][0],
                 ratio=times[3680][0] / times[368][0],
@@ -545,7 +562,7 @@ def main(argv=None):
     records += refinement_rows()
     records += hang_rows()
     records += startup_rows(2 if args.quick else 3)
-    records += frames_rows(repeats, allocator="kept")  # process-wide: last
+    records += frames_rows(repeats, allocator="kept")  # a process of its own
     write(records, limit, own, time.perf_counter() - t0)
 
 

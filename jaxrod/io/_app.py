@@ -58,9 +58,10 @@ def _writable(folder: Path) -> bool:
 
 
 #: glibc's `mallopt` parameters (malloc.h) and the values `keep_freed_memory` sets.
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD, _M_ARENA_MAX = -1, -3, -8
 MMAP_THRESHOLD = 256 << 20
 TRIM_THRESHOLD = 512 << 20
+ARENA_MAX = 1
 
 
 def keep_freed_memory() -> bool:
@@ -69,9 +70,14 @@ def keep_freed_memory() -> bool:
     glibc serves an allocation above its mmap threshold (at most 32 MB by default) with fresh
     pages from the kernel and returns them on free, so every call that makes a large output pays
     for its pages again, one page fault each: 3,680 frames of the seed scene (71 MB of outputs)
-    spent about half their time so (measured: 16.6 ms a call against 7.8 ms with this setting). This
-    raises the mmap threshold to 256 MB and the trim threshold to 512 MB (`mallopt`), so that
-    up to 512 MB freed stays in the process and the next outputs reuse it. Process-wide, so an
+    spent about half their time so (measured: 14-16 ms a call against 8.1 ms with this setting).
+    This raises the mmap threshold to 256 MB and the trim threshold to 512 MB (`mallopt`), so that
+    up to 512 MB freed stays in the process and the next outputs reuse it, and it keeps every
+    thread on the main arena (`M_ARENA_MAX` 1): XLA writes its outputs from its own threads,
+    and a thread's arena gives a heap back to the kernel whenever it empties, whatever the trim
+    threshold (with the thresholds alone, 4,320-13,600 of those pages were still faulted in
+    every call). A thread that has already taken an arena of its own keeps it, so call this
+    before JAX's first computation (`configure_application` does). Process-wide, so an
     application's choice (`configure_application(allocator=True)`, the command line's default),
     never the library's.
 
@@ -81,8 +87,13 @@ def keep_freed_memory() -> bool:
     mallopt = glibc_mallopt()
     if mallopt is None:
         return False
-    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(
-        mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)
+    return all(
+        bool(mallopt(option, value))
+        for option, value in (
+            (_M_ARENA_MAX, ARENA_MAX),
+            (_M_MMAP_THRESHOLD, MMAP_THRESHOLD),
+            (_M_TRIM_THRESHOLD, TRIM_THRESHOLD),
+        )
     )
 
 
@@ -203,7 +214,7 @@ def configure_application(
     """Enable float64, (when possible) the persistent compilation cache, with `allocator` an
     allocator that keeps freed memory for reuse (`keep_freed_memory`), and with `compiler` XLA's
     faster-compiling CPU code generator (`fast_cpu_compilation`; call this before JAX's first
-    computation for it to act).
+    computation for both to act).
 
     With `programs`, jaxrod's own jitted stages are also kept there as compiled executables
     (in `<cache>/programs`), so that a later run of the same command neither traces
@@ -220,12 +231,12 @@ def configure_application(
     """
     if compiler:
         fast_cpu_compilation()
+    if allocator:  # before any thread of JAX's takes an arena of its own
+        keep_freed_memory()
     import jax
 
     if x64:
         jax.config.update("jax_enable_x64", True)
-    if allocator:
-        keep_freed_memory()
     folder = cache_directory() if cache else None
     if folder is None:
         return "compilation cache: off"
