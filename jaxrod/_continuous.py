@@ -24,6 +24,10 @@ from ._scheme import AbstractScheme, Spatial, structure_minimum
 from ._solver import UnrolledDopri8
 from ._time import AbstractTimeEvaluation, Auto
 
+#: The rows of $\Phi$ the spatial stage evaluates at its points: rows 2 and 3 ($b$'s second
+#: and third derivatives: θ with the quadrature's nodes, and κ), as `(start, stop)`.
+_ROWS = (2, 4)
+
 DENSE_STEPS = 4096
 """The step budget of the interpolant that concrete continuous runs keep by default (16
 coefficient arrays of 16 entries per step and distinct $m$ with Dopri8: 8 MB)."""
@@ -98,9 +102,10 @@ class Continuous(AbstractScheme):
         rtol, atol = default_tolerances(dtype)
         return diffrax.PIDController(rtol=rtol, atol=atol)
 
-    def fundamental(self, rod, omega, save_s):
+    def fundamental(self, rod, omega, save_s, rows=None):
         """$\\Phi$ at `save_s` for each of the angular frequencies `omega`: `(M, n, 4, 4)`, ok,
-        steps."""
+        steps; with `rows` `(start, stop)`, only those rows at `save_s`, and $\\Phi(L)$ whole
+        (`_ode.continuous_fundamental`)."""
         return _ode.continuous_fundamental(
             rod,
             omega,
@@ -110,6 +115,7 @@ class Continuous(AbstractScheme):
             max_steps=self.max_steps,
             adjoint=self.adjoint,
             dense_steps=self.dense_budget(concrete=False),
+            rows=rows,
         )
 
     def dense_budget(self, *, concrete):
@@ -174,9 +180,10 @@ class Continuous(AbstractScheme):
             extra = [gx.ravel(), kx.ravel()]
         else:  # the grid rule's nodes are the output points themselves
             extra = []
-        save = jnp.concatenate([s, *extra, L[None]])
-        phi, ode_ok, steps = self.fundamental(rod, omega, save)
-        phi_out, phi_end = phi[:n_out], phi[-1]
+        save = jnp.concatenate([s, *extra])
+        # only the rows of Phi the coefficients use at these points; Phi(L) whole for the BVPs
+        phi, phi_end, ode_ok, steps = self.fundamental(rod, omega, save, rows=_ROWS)
+        phi_out = phi[:n_out]
         y0, cond = _drive.initial_states(drive, table, phi_end)  # (n_modes, 2, 4)
 
         def coef_at(points, phi_p):
@@ -184,7 +191,7 @@ class Continuous(AbstractScheme):
             f = amplitude_factor(
                 amplitude, omega_modes[None, :], m_modes[None, :], drive.P, rho[:, None]
             )
-            return f[..., None] * _drive.rows(phi_p, table, y0, 2)  # (M, n_modes, 2)
+            return f[..., None] * _drive.rows(phi_p, table, y0, 2 - _ROWS[0])  # (M, n_modes, 2)
 
         theta_o, kappa_o = _output_coefficients(
             rod, drive.P, s, phi_out, table, y0, omega_modes, m_modes, amplitude
@@ -230,15 +237,16 @@ class Continuous(AbstractScheme):
             bvp_cond=cond,
             ode_ok=ode_ok,
             ode_steps=steps,
-            min_structure=structure_minimum(rod, save),
+            min_structure=structure_minimum(rod, jnp.concatenate([save, L[None]])),
         )
 
 
 def _output_coefficients(rod, P, s, phi_out, table, y0, omega_modes, m_modes, amplitude):
-    """θ and ∂sθ mode coefficients at the output points: `(N, k, 2)` each."""
+    """θ and ∂sθ mode coefficients at the output points: `(N, k, 2)` each (`phi_out`: the rows
+    `_ROWS` of $\\Phi$)."""
     rho_o, drho_o = jax.vmap(lambda x: jax.jvp(rod.density, (x,), (jnp.ones_like(x),)))(s)
-    b2o = _drive.rows(phi_out, table, y0, 2)
-    b3o = _drive.rows(phi_out, table, y0, 3)
+    b2o = _drive.rows(phi_out, table, y0, 2 - _ROWS[0])
+    b3o = _drive.rows(phi_out, table, y0, 3 - _ROWS[0])
     rho_o, drho_o = rho_o[:, None, None], drho_o[:, None, None]
     if amplitude == "equation":
         w2 = (omega_modes**2)[None, :, None]

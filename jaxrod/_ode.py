@@ -80,7 +80,16 @@ class _CompanionField(LinearField):
 
 
 def continuous_fundamental(
-    rod, omega, save_s, *, solver, stepsize_controller, max_steps, adjoint, dense_steps=None
+    rod,
+    omega,
+    save_s,
+    *,
+    solver,
+    stepsize_controller,
+    max_steps,
+    adjoint,
+    dense_steps=None,
+    rows=None,
 ):
     r"""$\Phi(s)$ of the variable-coefficient ODE, one diffrax solve from 0 to $L$.
 
@@ -94,9 +103,13 @@ def continuous_fundamental(
             it at all of `save_s` at once afterwards: the same values (the same interpolant), but
             without one pass of the solver's save loop per point, much the cheaper for thousands
             of points. A solve that needs more steps fails (`ok` false, `num_steps` at the budget).
+        rows: None, or `(start, stop)`: only rows `start:stop` of $\Phi$ at `save_s` (with the
+            interpolant, the other rows are never evaluated), and $\Phi(L)$ whole beside them.
 
     Returns:
-        `(Phi, ok, num_steps)` with `Phi` of shape `(M, n, 4, 4)`.
+        `(Phi, ok, num_steps)` with `Phi` of shape `(M, n, 4, 4)`; with `rows`,
+        `(Phi_rows, Phi_L, ok, num_steps)`, `Phi_rows` `(M, n, stop - start, 4)` and `Phi_L`
+        `(n, 4, 4)`.
     """
     import diffrax  # only the continuous scheme (and diffrax prefixes) need it: imported on use
 
@@ -124,19 +137,70 @@ def continuous_fundamental(
             max_steps=min(max_steps, dense_steps),
             **solve,
         )
-        phi = jax.vmap(sol.evaluate)(save_s)
+        if rows is None:
+            phi = jax.vmap(sol.evaluate)(save_s)
+        else:
+            phi = dense_rows(sol.interpolation, save_s, rows)
+            phi_end = sol.evaluate(length)
     else:
-        order = jnp.argsort(save_s)
+        points = save_s if rows is None else jnp.concatenate([save_s, length[None]])
+        order = jnp.argsort(points)
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(field),
             solver,
-            saveat=diffrax.SaveAt(ts=save_s[order]),
+            saveat=diffrax.SaveAt(ts=points[order]),
             max_steps=max_steps,
             **solve,
         )
         phi = sol.ys[jnp.argsort(order)]
+        if rows is not None:
+            phi, phi_end = phi[:-1, :, rows[0] : rows[1]], phi[-1]
     ok = sol.result == diffrax.RESULTS.successful
-    return phi, ok, sol.stats["num_steps"]
+    if rows is None:
+        return phi, ok, sol.stats["num_steps"]
+    return phi, phi_end, ok, sol.stats["num_steps"]
+
+
+def dense_rows(interpolation, points, rows):
+    r"""Rows `start:stop` of a matrix-valued `diffrax.DenseInterpolation` at `points` `(M,)`:
+    `(M, ..., stop - start, 4)`.
+
+    `DenseInterpolation.evaluate` at each point, as it finds the step (the same search and
+    clipping), but each point gathers only those rows of its step's coefficients (the rows of
+    a local interpolation are independent: it acts entrywise on $y$). For solvers whose
+    interpolation coefficients are not laid out as `y` (a leading stage axis at most), the whole
+    matrix is evaluated and the rows taken from it.
+    """
+    start, stop = rows
+    ts, size = interpolation.ts, interpolation.ts_size
+    y_shape = jnp.shape(interpolation.y0_if_trivial)
+    leaves = jax.tree.leaves(interpolation.infos)
+    if not all(leaf.shape[-len(y_shape) :] == y_shape for leaf in leaves):
+        return jax.vmap(interpolation.evaluate)(points)[..., start:stop, :]
+
+    def one(t):
+        t = t * interpolation.direction
+        outside = (size <= 1) | (t < ts[0]) | (t > ts[size - 1])  # NaN there, as diffrax
+        t = jnp.where(outside, jnp.nan, t)
+        index = jnp.clip(jnp.searchsorted(ts, t, side="left") - 1, 0, size - 2)
+
+        def take(info):  # one step's coefficients, rows start:stop only
+            zero = jnp.zeros((), index.dtype)
+            begin = (index,) + (zero,) * (info.ndim - 3) + (zero + start, zero)
+            sizes = (1,) + info.shape[1:-2] + (stop - start, info.shape[-1])
+            return jax.lax.dynamic_slice(info, begin, sizes)[0]
+
+        local = interpolation.interpolation_cls(
+            t0=ts[index], t1=ts[index + 1], **jax.tree.map(take, interpolation.infos)
+        )
+        return local.evaluate(t)
+
+    out = jax.vmap(one)(points)
+    # a solve of no steps: its initial value at its initial time
+    trivial = (points * interpolation.direction == interpolation.t0_if_trivial) & (size == 1)
+    first = jnp.asarray(interpolation.y0_if_trivial)[..., start:stop, :]
+    trivial = jnp.reshape(trivial, trivial.shape + (1,) * first.ndim)
+    return jnp.where(trivial, first, out)
 
 
 def frozen_operator(rod, omega, s_points):

@@ -373,7 +373,13 @@ def check_structure(scene: Scene, s=None) -> None:
         ValueError: naming the parameter, the point and the value.
     """
     s = None if s is None else jnp.asarray(np.asarray(s, float).reshape(-1))
-    names, values, points = _structure_values(scene.rod, scene.drive.P, s)
+    raise_for_structure(*_structure_values(scene.rod, scene.drive.P, s))
+
+
+def raise_for_structure(names, values, points) -> None:
+    """`check_structure`'s verdict on what `_structure_values` returned (also computed inside a
+    simulation's first program, `jaxrod._simulate._spatial_checked`, and judged before any of
+    its results is used)."""
     values, points = np.asarray(values), np.asarray(points)
     bad = ~(np.isfinite(values) & (values > 0))
     if not bad.any():

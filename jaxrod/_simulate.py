@@ -29,7 +29,7 @@ from ._options import (
 )
 from ._profiles import _is_concrete
 from ._programs import stored_jit
-from ._scene import Scene, check_structure
+from ._scene import Scene, _structure_values, check_structure, raise_for_structure
 from ._scheme import (
     AbstractScheme,
     derived_for_run,
@@ -261,10 +261,9 @@ def simulate(
             f"simulating {n_pts} points x {n_t} frames x {len(scene.drive.modes)} mode(s) "
             f"({scheme.name} scheme)",
         )
-    if scene_concrete and s_np is not None:
-        check_structure(scene, s_np)
-
     auto = getattr(scheme.quadrature, "panels", 0) is None
+    if scene_concrete and s_np is not None and not (concrete and auto):
+        check_structure(scene, s_np)  # (else in `_refine`'s first program, judged first)
     scheme = derived_for_run(
         scheme, scene, s_j, concrete=scene_concrete and s_np is not None, concrete_run=concrete
     )
@@ -316,9 +315,14 @@ def _refine(scene, scheme, s, t, outputs, amplitude):
         `(scheme, spatial, check, refinements)`: the chosen rule, its coefficients and its
         `quadrature_check`.
     """
-    refinements = 0
+    refinements, structure = 0, True
     while True:
-        sp, (err_arr, f, direct, finite) = _spatial_checked(scene, scheme, s, t, outputs, amplitude)
+        sp, (err_arr, f, direct, finite), values = _spatial_checked(
+            scene, scheme, s, t, outputs, amplitude, structure
+        )
+        if structure:  # `check_structure`'s values, judged before anything else is
+            raise_for_structure(*values)
+            structure = False
         if (other := unbound(scheme, "fallback")(sp)) is not None:
             scheme = other  # the same rule, its solve repeated another way
             continue
@@ -343,16 +347,18 @@ def _refine(scene, scheme, s, t, outputs, amplitude):
 
 
 @stored_jit
-def _spatial_checked(scene, scheme, s, t, outputs, amplitude):
+def _spatial_checked(scene, scheme, s, t, outputs, amplitude, structure=False):
     """The spatial stage and, with a quadrature, its check: the estimate (with the rounding floor
-    `_frames` applies), the check frames, and whether the coefficients are finite."""
+    `_frames` applies), the check frames, and whether the coefficients are finite; with
+    `structure`, also the values `check_structure` judges (one program fewer in a run)."""
+    values = _structure_values.fn(scene.rod, scene.drive.P, s) if structure else None
     sp = scheme.spatial(scene, s, outputs=outputs, amplitude=amplitude)
     if sp.nodes is None:
-        return sp, (None, None, None, None)
+        return sp, (None, None, None, None), values
     err, f, direct = quadrature_check(sp, t)
     finite = jnp.isfinite(sp.max_abs_theta) & jnp.isfinite(sp.max_abs_kappa) & jnp.isfinite(err)
     L = scene.rod.length.astype(t.dtype)
-    return sp, (_with_floor(err, sp.max_abs_theta, L, t.dtype), f, direct, finite)
+    return sp, (_with_floor(err, sp.max_abs_theta, L, t.dtype), f, direct, finite), values
 
 
 def _with_floor(quad_err, env_t, L, dtype):

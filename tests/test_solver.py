@@ -87,6 +87,41 @@ def test_the_kept_interpolant_gives_the_point_by_point_values(scene):
     assert np.max(np.abs(np.asarray(phi_d - phi_p)) / scale) < 16 * EPS  # one interpolant
 
 
+@pytest.mark.parametrize(
+    "solver",
+    [jaxrod.UnrolledDopri8(), diffrax.Tsit5()],  # two kinds of local interpolation
+    ids=["dopri8", "tsit5"],
+)
+@pytest.mark.parametrize("dense", [512, None], ids=["interpolant", "point-by-point"])
+def test_rows_of_the_fundamental_matrix_are_its_rows(scene, solver, dense):
+    # only some rows evaluated (each entry of a local interpolation is its own polynomial):
+    # the same entries as the whole matrix, and Phi(L) whole beside them
+    L = float(scene.rod.length)
+    save = jnp.asarray(np.random.default_rng(1).uniform(0.0, L, 200))
+    save = jnp.concatenate([save, jnp.asarray([0.0, L])])  # both ends too
+    kw = dict(solver=solver, dense_steps=dense)
+    if isinstance(solver, diffrax.Tsit5):  # 5th order: a looser tolerance, to keep steps few
+        kw["stepsize_controller"] = diffrax.PIDController(rtol=1e-8, atol=1e-10)
+    phi, ok, steps = _fundamental(scene, save, **kw)
+    part, end, ok_r, steps_r = _fundamental(scene, save, rows=(2, 4), **kw)
+    assert bool(ok) and bool(ok_r) and int(steps) == int(steps_r)
+    assert part.shape == phi.shape[:-2] + (2, 4) and end.shape == phi.shape[1:]
+    scale = np.max(np.abs(np.asarray(phi)), axis=(0, 2), keepdims=True)
+    assert np.max(np.abs(np.asarray(part - phi[:, :, 2:4])) / scale) < 4 * EPS
+    whole, _, _ = _fundamental(scene, jnp.asarray([L]), **kw)
+    assert np.max(np.abs(np.asarray(end - whole[0])) / scale[0]) < 4 * EPS
+
+
+def test_rows_outside_a_failed_solve_are_nan(scene):
+    # a budget that stops the solve short of L: beyond its last step there is no interpolant
+    L = float(scene.rod.length)
+    save = jnp.asarray([0.0, 0.5 * L, L])
+    part, end, ok, steps = _fundamental(scene, save, rows=(2, 3), dense_steps=5)
+    assert not bool(ok) and int(steps) == 5
+    assert np.all(np.isfinite(np.asarray(part[0]))) and np.all(np.isnan(np.asarray(part[-1])))
+    assert np.all(np.isnan(np.asarray(end)))
+
+
 def test_an_exhausted_interpolant_budget_falls_back_or_is_reported(scene):
     # 20 steps cannot reach L (the scene needs about 150): a concrete run repeats the solve
     # point by point with the full budget; a traced one cannot, and says the solve failed
