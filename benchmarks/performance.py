@@ -221,7 +221,8 @@ def frames_rows(repeats, allocator="default"):
     (glibc's own settings, as a plain Python process has them) or `"kept"` (with
     `jaxrod.io.keep_freed_memory()`, as the command line and `configure_application()` set it:
     freed memory kept for the next outputs; process-wide, and to act on XLA's threads it must
-    come before JAX's first computation, so it is measured in a fresh process)."""
+    come before JAX's first computation, so it is measured in a fresh process, which runs this
+    with `"in-process-kept"`: its own allocator already set, its rows labelled `"kept"`)."""
     if allocator == "kept":
         code = (
             "from jaxrod.io import keep_freed_memory\n"

@@ -87,14 +87,13 @@ def keep_freed_memory() -> bool:
     mallopt = glibc_mallopt()
     if mallopt is None:
         return False
-    return all(
-        bool(mallopt(option, value))
-        for option, value in (
-            (_M_ARENA_MAX, ARENA_MAX),
-            (_M_MMAP_THRESHOLD, MMAP_THRESHOLD),
-            (_M_TRIM_THRESHOLD, TRIM_THRESHOLD),
-        )
+    settings = (
+        (_M_ARENA_MAX, ARENA_MAX),
+        (_M_MMAP_THRESHOLD, MMAP_THRESHOLD),
+        (_M_TRIM_THRESHOLD, TRIM_THRESHOLD),
     )
+    taken = [bool(mallopt(option, value)) for option, value in settings]  # each tried
+    return all(taken)
 
 
 #: The XLA option `fast_cpu_compilation` sets, and its value.
