@@ -252,12 +252,16 @@ FULL = {
         "test_member_unresolved_at_the_batch_panels_is_rerun_or_marked",
         "test_sharded_over_four_devices_equals_one_device",
         "test_default_points_follow_each_members_length",
+        "test_batch_equals_a_loop[prefix]",  # [continuous] stays in CI
     ),
     "test_compile_flags": ("test_the_application_compiles_with_the_option_and_computes_the_same",),
     "test_consistent": (
         "test_fit_recovers_a_consistent_rod",
         "test_batches_and_sweeps_of_consistent_rods",
         "test_seed_is_the_constant_density_case",
+        "test_scene_file_and_modes_command",
+        # [density_and_rotary_inertia] stays in CI
+        "test_fitting_nondimensionalisation_is_exact_for_the_consistent_model[material_density]",
     ),
     "test_derived": ("test_the_prefix_squarings_of_each_scene_are_its_own",),
     "test_docs": (  # each page's blocks run fits and sweeps at full size
@@ -275,15 +279,28 @@ FULL = {
         "test_interrupted_anywhere_resumes_to_the_uninterrupted_fit",
         "test_very_stiff_rod_is_flagged",
     ),
+    "test_gradients": ("test_gradients[prefix-fwd-radius]",),  # prefix-rev stays in CI
     "test_hostile_paths": (
+        "test_a_fit_keeps_a_result_of_other_inputs",  # the same check of a sweep and modes in CI
         "test_a_batch_resumed_in_another_order_resumes_each_target_from_its_own_state",
         "test_a_batch_fit_keeps_a_batch_of_other_inputs",
         "test_a_batch_members_seconds_add_up_to_its_phases",
+    ),
+    "test_medium_models": (  # [heave-free] stays in CI
+        "test_seed_is_the_consistent_model_at_constant_density[hinged-heave-free]",
+        "test_seed_is_the_consistent_model_at_constant_density[pitch-pinned]",
     ),
     "test_modes_cli": ("test_modes_command_end_to_end",),
     "test_pair_up": (
         "test_a_sweep_block_is_the_same_paired_or_not",
         "test_a_paired_batch_simulates_each_member_as_alone",
+    ),
+    "test_scenes": (  # the prefix scheme's documented validity of the five heaviest presets
+        "test_documented_validity[fig5.2b-prefix]",
+        "test_documented_validity[fig4.1a-prefix]",
+        "test_documented_validity[fig5.2a-prefix]",
+        "test_documented_validity[fig5.3b-prefix]",
+        "test_documented_validity[fig4.1b-prefix]",
     ),
     "test_solver": ("test_an_exhausted_interpolant_budget_falls_back_or_is_reported",),
     "test_spectral": (
@@ -295,7 +312,9 @@ FULL = {
         "test_every_cell_equals_a_direct_simulation",
         "test_two_processes_on_localhost_write_the_store_of_one",
         "test_the_rule_is_the_fewest_panels_resolving_every_probe",
+        "test_interrupted_sweep_resumes_to_the_same_store",  # tests/test_hostile_sweep.py resumes
     ),
+    "test_superposition": ("test_two_modes_superpose[prefix]",),  # [continuous] stays in CI
 }
 
 
