@@ -166,6 +166,8 @@ def _perturbed_start(problem: Problem, params0: dict, target: Target, k: int, se
             p["radius"] = p["radius"] + rng.normal(0, 0.15, p["radius"].shape)
     if "stiffness" in p:
         p["stiffness"] = p["stiffness"] + rng.normal(0, 0.5)
+    if "drag" in p:
+        p["drag"] = p["drag"] + rng.normal(0, 0.5)
     if "P" in p:
         p["P"] = p["P"] + rng.normal(0, 0.03)
     if "angle" in p:

@@ -64,6 +64,14 @@ def parameter_rows(fitted: dict) -> list[tuple[str, str, str, str]]:
         e = fitted["stiffness"]
         rows.append(("factor on E/rho", _num(e["factor_on_E_over_rho"]), _num(e["se_factor"], 3),
                      e["status"]))  # fmt: skip
+    if "drag" in fitted:
+        e = fitted["drag"]
+        rows.append(("factor on xi (drag)", _num(e["factor_on_xi"]), _num(e["se_factor"], 3),
+                     e["status"]))  # fmt: skip
+    if "stiffness_over_drag" in fitted:
+        e = fitted["stiffness_over_drag"]
+        rows.append(("factor on B/xi", _num(e["factor_on_B_over_xi"]), _num(e["se_factor"], 3),
+                     e["status"]))  # fmt: skip
     if "base_angle" in fitted:
         e = fitted["base_angle"]
         rows.append(("base angle (rad)", _num(e["value"]), _num(e["se"], 3), e["status"]))

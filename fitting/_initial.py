@@ -106,8 +106,8 @@ def build_problem(
 
     Raises:
         FitConfigError: a `base_scene` of the consistent model with the prefix scheme or the
-            appendix's amplitude (the consistent model has neither), or one with a medium (fits
-            with drag are not supported yet).
+            appendix's amplitude (the consistent model has neither), a medium with either of
+            them (a medium has neither), or `drag` fitted without a medium.
     """
     info: dict = {"notes": []}
     # --- modes
@@ -169,10 +169,16 @@ def build_problem(
         base_scene = eqx.tree_at(lambda sc: sc.rod.length, base_scene, jnp.asarray(L, float))
     scheme = config.scheme or base_scene.settings.scheme
     amplitude = config.amplitude or base_scene.settings.amplitude
-    if base_scene.medium is not None:
+    if base_scene.medium is not None and (scheme, amplitude) != ("continuous", "equation"):
         raise P.FitConfigError(
-            f"the base scene has a medium ({base_scene.medium!r}): fits with drag are not "
-            "supported yet (the fit would simulate the rod in a vacuum); remove [medium]."
+            "the base scene has a medium, which has only scheme='continuous' and "
+            f"amplitude='equation' (jaxrod.model._medium); got scheme={scheme!r}, "
+            f"amplitude={amplitude!r}."
+        )
+    if "drag" in config.fit and base_scene.medium is None:
+        raise P.FitConfigError(
+            "`fit` has 'drag' (a factor on the medium's drag coefficients), but the base scene "
+            "has no medium: give a scene with [medium] (--scene) or do not fit 'drag'."
         )
     if base_scene.rod.model == "consistent" and (scheme, amplitude) != ("continuous", "equation"):
         raise P.FitConfigError(
@@ -237,6 +243,8 @@ def build_problem(
             params0["radius"] = jnp.asarray(p0)
     if "stiffness" in config.fit:
         params0["stiffness"] = jnp.asarray(0.0)
+    if "drag" in config.fit:
+        params0["drag"] = jnp.asarray(0.0)
     if "P" in config.fit:
         params0["P"] = jnp.asarray(0.0)
     if "base" in config.fit:
@@ -315,7 +323,7 @@ def _preconditioner(problem: P.Problem, params: dict, target: Target) -> np.ndar
     basis = np.asarray(
         jaxrod.theta_basis(scene, s=_basis_points(problem, target), scheme=problem.scheme)
     )
-    rms = np.sqrt(np.mean(basis**2, axis=-1))
+    rms = np.sqrt(np.mean(np.abs(basis) ** 2, axis=-1))  # |.|^2 = .^2 exactly for a real basis
     rms = np.where(np.isfinite(rms) & (rms > 0), rms, 1.0)
     return 1.0 / rms
 
@@ -355,7 +363,12 @@ def initial_linear(problem: P.Problem, params: dict, target: Target, polish: int
         g_fix, d_fix = (np.asarray(x) for x in problem.gamma_delta_nd({}))
         for key, coef in (("gamma", g_fix), ("delta", d_fix)):
             if key not in lin:
-                fixed += np.einsum("mjn,mj,tm->tn", basis, coef, trig[key])
+                if np.iscomplexobj(basis):
+                    for i in range(M):
+                        for j in range(4):
+                            fixed += coef[i, j] * _medium_column(basis, trig, key, i, j)
+                else:
+                    fixed += np.einsum("mjn,mj,tm->tn", basis, coef, trig[key])
         rhs = ang - fixed
         if not fit_angle:
             rhs = rhs - float(problem.angle(params))
@@ -364,7 +377,10 @@ def initial_linear(problem: P.Problem, params: dict, target: Target, polish: int
         for key in lin:
             for i in range(M):
                 for j in range(4):
-                    cols.append((c[i, j] * trig[key][:, i])[:, None] * basis[i, j][None, :])
+                    if np.iscomplexobj(basis):  # a medium: two real functions of s each
+                        cols.append(c[i, j] * _medium_column(basis, trig, key, i, j))
+                    else:
+                        cols.append((c[i, j] * trig[key][:, i])[:, None] * basis[i, j][None, :])
                     names.append((key, i, j))
         if fit_angle:
             cols.append(np.ones_like(ang))
@@ -394,6 +410,17 @@ def initial_linear(problem: P.Problem, params: dict, target: Target, polish: int
     return _gauss_newton(
         problem, params, list(lin) + (["angle"] if fit_angle else []), steps=polish
     )
+
+
+def _medium_column(basis, trig, key, i, j):
+    r"""theta's `(T, N)` column of `key` (gamma or delta) for mode i, entry j, in a medium
+    (`jaxrod.theta_basis`): gamma_j's is $\mathrm{Re}\beta_j\cos + \mathrm{Im}\beta_j\sin$,
+    delta_j's $-\mathrm{Im}\beta_j\cos + \mathrm{Re}\beta_j\sin$."""
+    b = basis[i, j]
+    cos, sin = trig["gamma"][:, i][:, None], trig["delta"][:, i][:, None]
+    if key == "gamma":
+        return cos * b.real[None, :] + sin * b.imag[None, :]
+    return -cos * b.imag[None, :] + sin * b.real[None, :]
 
 
 def _gauss_newton(

@@ -22,11 +22,19 @@ $s$, as $b^{(j)}$ does). Its default $J = \mu R^2/4$ does not scale that way ($\
 J L\omega_0^2$), so $J$ and $\mu$ (which follow the fitted radius when the rod gives
 `material_density`) are taken from the rod in data units and passed on explicitly.
 
+In a viscous medium (`jaxrod.model._medium`) the mass per length becomes $\tilde\mu = \mu +
+i\xi_\perp/\omega$ in both models, so the drag coefficients scale as $\xi/\omega$ does as $\mu$:
+$\xi'(s') = \xi(Ls')\,L^2\omega_0$ (then $\tilde\mu' = \tilde\mu L^2\omega_0^2$, $c_0' = c_0L^4$),
+and $\gamma$, $\delta$ convert as in a vacuum. The medium is the base scene's (its profiles,
+from a viscosity rule or given, are not recomputed from a fitted radius), times $e^{\text{drag}}$.
+
 Parameters (a dict pytree of float64 arrays, "natural" O(1) scales):
 
 - `radius`: log R at K uniform knots (`LogSpline`, data units), or a named family's parameters
   (log of positive ones, lengths in units of L);
 - `stiffness`: $\sigma$, a factor $e^\sigma$ on $E$ (or on a given $B(s)$) — i.e. on $E/\rho$;
+- `drag`: $\log$ of a factor on the base scene's medium, $\xi_\perp$ and $\xi_\parallel$ alike
+  (a scene with a medium only);
 - `P`: $\log(P/P_0)$;
 - `angle`: a rigid rotation of the rod about its base (rad; `Scene.base_angle`);
 - `base`: the base position offset, in units of L;
@@ -48,7 +56,7 @@ import numpy as np
 
 import jaxrod
 
-FIT_NAMES = ("radius", "gamma", "delta", "P", "angle", "base", "stiffness")
+FIT_NAMES = ("radius", "gamma", "delta", "P", "angle", "base", "stiffness", "drag")
 LINEAR_NAMES = ("gamma", "delta")
 DEFAULT_FIT = ("radius", "gamma", "delta", "angle")
 
@@ -357,6 +365,20 @@ class Problem(eqx.Module):
     def stiffness_factor(self, params: dict):
         return jnp.exp(params["stiffness"]) if "stiffness" in params else jnp.asarray(1.0)
 
+    def drag_factor(self, params: dict):
+        return jnp.exp(params["drag"]) if "drag" in params else jnp.asarray(1.0)
+
+    def medium_scaled(self, params: dict, length, factor):
+        """The base scene's medium (None in a vacuum) seen with `_warp(., length, factor)`, times
+        the fitted drag factor."""
+        medium = self.base_scene.medium
+        if medium is None:
+            return None
+        k = self.drag_factor(params) * factor
+        return jaxrod.Viscous(
+            normal=_warp(medium.normal, length, k), tangential=_warp(medium.tangential, length, k)
+        )
+
     def P_nd(self, params: dict):
         return self.P0 * (jnp.exp(params["P"]) if "P" in params else 1.0)
 
@@ -410,6 +432,7 @@ class Problem(eqx.Module):
             base=self.base_position_nd(params),
             settings=settings,
             base_angle=self.angle(params),
+            medium=self.medium_scaled(params, L, L**2 * w0),  # xi' = xi L^2 w0 (docstring)
         )
 
     def _rod_data(self, params: dict) -> jaxrod.Rod:
@@ -459,6 +482,7 @@ class Problem(eqx.Module):
             settings=settings,
             name="fit",
             base_angle=self.angle(params),
+            medium=self.medium_scaled(params, 1.0, 1.0),
         )
 
     # ----------------------------------------------------------------------------------------------
@@ -553,6 +577,8 @@ def parameter_names(problem: Problem) -> dict[str, list[str]]:
             names[key] = [f"{key}[m={m:g}][{j}]" for m in problem.modes for j in range(4)]
         elif key == "stiffness":
             names[key] = ["log_stiffness_scale"]
+        elif key == "drag":
+            names[key] = ["log_drag_scale"]
         elif key == "P":
             names[key] = ["log_P_factor"]
         elif key == "angle":
@@ -593,6 +619,11 @@ def params_from_scene(problem: Problem, scene: jaxrod.Scene, angle: float = 0.0)
         p["stiffness"] = jnp.asarray(
             math.log(float(scene.rod.youngs_modulus) / float(problem.base_scene.rod.youngs_modulus))
         )
+    if "drag" in problem.fit:
+        base, other = problem.base_scene.medium, scene.medium
+        if base is None or other is None:
+            raise FitConfigError("`drag` is fitted: the problem and the scene both need a medium.")
+        p["drag"] = jnp.asarray(math.log(float(other.normal(0.0)) / float(base.normal(0.0))))
     if "P" in problem.fit:
         p["P"] = jnp.asarray(
             math.log(float(scene.drive.P) * problem.period / (2 * math.pi) / problem.P0)

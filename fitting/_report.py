@@ -111,6 +111,31 @@ def fitted_values(res: FitResult, analysis: dict) -> dict:
             "density_kept": "the base scene's (only E/rho is identifiable)",
             "status": _status(e),
         }
+    if "drag" in params:
+        k = float(problem.drag_factor(params))
+        e = se["log_drag_scale"]
+        medium = problem.base_scene.medium
+        out["drag"] = {
+            "factor_on_xi": k,
+            "se_factor": None if e is None else k * e,
+            "normal_at_base": float(medium.normal(0.0)) * k,
+            "tangential_at_base": float(medium.tangential(0.0)) * k,
+            "status": _status(e),
+        }
+        if "stiffness" in params:  # B/xi, the combination the driven shapes determine
+            i, j = (
+                analysis["names"].index("log_stiffness_scale"),
+                analysis["names"].index("log_drag_scale"),
+            )
+            c = analysis["cov"]
+            var = c[i, i] + c[j, j] - 2 * c[i, j]
+            ratio = float(problem.stiffness_factor(params)) / k
+            e = None if se["log_stiffness_scale"] is None or e is None else math.sqrt(max(var, 0))
+            out["stiffness_over_drag"] = {
+                "factor_on_B_over_xi": ratio,
+                "se_factor": None if e is None else ratio * e,
+                "status": _status(e),
+            }
     if "angle" in params:
         e = se["base_angle"]
         out["base_angle"] = {
@@ -135,11 +160,19 @@ def identifiability_statements(res: FitResult, analysis: dict) -> list[str]:
     problem, params = res.problem, res.params
     regime = analysis["regime"]
     se = _se_map(analysis)
+    vacuum = problem.base_scene.medium is None
     out = [
         "E and rho enter the model only as E/rho: with B = E I, (4.4) divided by I reads "
         "(E/(m^2 P^2 rho)) (b'''' + (I'/I) b''') + b'' - b/I = 0, and rho's factor in "
         "theta = -b''/(m^2 P^2 rho) is absorbed by gamma/delta. E and rho are never fitted "
-        "separately; `stiffness` is a factor on E/rho, and rho stays at the base scene's value.",
+        "separately; `stiffness` is a factor on E/rho, and rho stays at the base scene's value."
+        if vacuum
+        else "In the medium the mass per length is complex, rho + i xi/omega "
+        "(jaxrod.model._medium): the motion depends on E/rho and xi/rho only, so with rho "
+        "kept `stiffness` determines B/rho and `drag` xi/rho; where xi/omega >> rho (the "
+        "viscous limit, Sp = L(xi omega/B)^(1/4)) the shapes determine only B/xi "
+        "(report.json's `stiffness_over_drag` when both are fitted). The medium is the base "
+        "scene's, scaled by the fitted factor; a fitted radius does not change it.",
         "The radius scale c (R -> cR) multiplies I by c^4: it enters c0 = m^2P^2rho/(E I) but not "
         "c2 = m^2P^2rho/E nor c3 = B'/B = 4R'/R, so it is separable from E/rho only through the "
         f"I b'' term, whose weight here is eta = c2^2/c0 = I m^2P^2rho/E <= {regime['eta_max']:.3g}"
@@ -279,8 +312,27 @@ def scene_toml(res: FitResult, base_spec=None, statements: list[str] | None = No
         data = {"rod": rod}
     if "radius" in params or base_spec is None:
         rod["radius"] = profile_to_spec(scene.rod.radius)
+    medium = problem.base_scene.medium
+    if medium is not None:
+        kd = float(problem.drag_factor(params))
+        spec_medium = data.get("medium") if base_spec is not None else None
+        if spec_medium is None:
+            spec_medium = {
+                "normal": profile_to_spec(medium.normal),
+                "tangential": profile_to_spec(medium.tangential),
+            }
+        if "viscosity" in spec_medium:  # every rule's xi is proportional to the viscosity
+            spec_medium["viscosity"] = float(spec_medium["viscosity"]) * kd
+        else:
+            for key in ("normal", "tangential"):
+                spec_medium[key] = scale_profile_spec(spec_medium[key], kd)
+        data["medium"] = spec_medium
     if base_spec is None or "stiffness" in params:
         rod["youngs_modulus"] = float(scene.rod.youngs_modulus)
+        if base_spec is None and problem.base_scene.rod.stiffness is not None:
+            rod["bending_stiffness"] = scale_profile_spec(
+                profile_to_spec(problem.base_scene.rod.stiffness), k
+            )
         if base_spec is not None:
             rod["bending_stiffness"] = scale_profile_spec(rod.get("bending_stiffness"), k)
             bp = rod.get("b_prime", "auto")

@@ -60,7 +60,8 @@ def jacobian(problem: P.Problem, params: dict):
 
 
 def _stiffness_regime(problem: P.Problem, params: dict) -> dict:
-    """Sperm number Sp(s) = (omega^2 rho / B)^(1/4) (L = 1) per mode, and eta = c2^2/c0."""
+    """Sperm number Sp(s) = (omega^2 rho / B)^(1/4) (L = 1) per mode, and eta = c2^2/c0; in a
+    medium Sp = (omega^2 |rho + i xi/omega| / B)^(1/4), (omega xi/B)^(1/4) without mass."""
     scene = problem.scene_nd(params)
     rod = scene.rod
     s = jnp.linspace(0.0, 1.0, 65)
@@ -68,11 +69,16 @@ def _stiffness_regime(problem: P.Problem, params: dict) -> dict:
     inertia = np.asarray(jax.vmap(rod.moment_of_inertia)(s))
     rho = np.asarray(jax.vmap(rod.density)(s))
     P_nd = float(scene.drive.P)
+    xi = None if scene.medium is None else np.asarray(jax.vmap(scene.medium.normal)(s))
     out, sps = [], []
     for m in problem.modes:
         w2 = (m * P_nd) ** 2
-        c0 = w2 * rho / B
-        c2 = inertia * c0
+        if xi is None:
+            c0 = w2 * rho / B
+            c2 = inertia * c0
+        else:  # |c0| of the complex mass rho + i xi/omega (jaxrod.model._medium)
+            c0 = w2 * np.hypot(rho, xi / (m * P_nd)) / B
+            c2 = inertia * w2 * rho / B
         sp = c0**0.25
         sps.append(sp)
         out.append(
@@ -90,6 +96,11 @@ def _stiffness_regime(problem: P.Problem, params: dict) -> dict:
     stiff_share = float(np.mean(np.max(np.stack(sps), axis=0) < 1.0))
     b_mode = problem.base_scene.rod.b_prime_mode
     sp_text = f"sperm number Sp = L(m^2P^2rho/B)^(1/4) in [{sp_min:.3g}, {sp_max:.3g}]"
+    if xi is not None:
+        sp_text = (
+            f"sperm number Sp = L(m^2P^2|rho + i xi/(mP)|/B)^(1/4) in the medium in "
+            f"[{sp_min:.3g}, {sp_max:.3g}]"
+        )
     if sp_max < 1.0:
         regime = "very stiff"
         if b_mode == "zero":

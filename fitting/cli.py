@@ -70,7 +70,7 @@ def parser() -> argparse.ArgumentParser:
         "--fit",
         default="radius,gamma,delta,angle",
         help="what to fit, comma-separated from radius, gamma, delta, P, angle, base, "
-        "stiffness (default radius,gamma,delta,angle)",
+        "stiffness, drag (a factor on the --scene's [medium]) (default radius,gamma,delta,angle)",
     )
     p.add_argument(
         "--knots",

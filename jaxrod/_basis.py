@@ -3,6 +3,13 @@ r"""`jaxrod.theta_basis`: the linear map from the initial conditions $\gamma$, $
 For a fixed structure, $\theta$ is linear in $\gamma$, $\delta$:
 $\theta(s,t) = \sum_\text{modes}\sum_j \beta_j(s)\,(\gamma_j\cos(mPt) + \delta_j\sin(mPt))$ —
 what fitting uses to start $\gamma$/$\delta$ by linear least squares.
+
+In a viscous medium the cos and sin parts of a mode are one complex amplitude
+(`jaxrod.model._medium`): $\Theta(s) = \sum_j\beta_j(s)\,(\gamma_j + i\delta_j)$ with complex
+$\beta_j$, and $\theta = \mathrm{Re}\,\Theta\cos(mPt) + \mathrm{Im}\,\Theta\sin(mPt)$, i.e.
+$\theta = \sum_j[(\mathrm{Re}\beta_j\gamma_j - \mathrm{Im}\beta_j\delta_j)\cos(mPt) +
+(\mathrm{Im}\beta_j\gamma_j + \mathrm{Re}\beta_j\delta_j)\sin(mPt)]$: two real functions of
+$s$ per coefficient; in a vacuum $\beta_j$ is real and this is the line above.
 """
 
 from __future__ import annotations
@@ -13,9 +20,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._simulate import as_scheme
+from .model._medium import check_medium_options
 from .model._options import AMPLITUDES, amplitude_factor, check_choice
 from .model._scene import Scene
 from .schemes import _drive
+from .schemes._medium import medium_theta_basis
 
 
 def theta_basis(scene: Scene, scheme=None, *, s=None, amplitude: str | None = None):
@@ -29,7 +38,9 @@ def theta_basis(scene: Scene, scheme=None, *, s=None, amplitude: str | None = No
         amplitude: as in `jaxrod.simulate`.
 
     Returns:
-        `(n_modes, 4, N)` array of $\beta_j(s)$ (at prefix ends, for the prefix scheme).
+        `(n_modes, 4, N)` array of $\beta_j(s)$ (at prefix ends, for the prefix scheme); complex
+        for a scene with a medium (module docstring; the continuous scheme and
+        `amplitude="equation"` only).
 
     Example:
         >>> import jax; jax.config.update("jax_enable_x64", True)
@@ -41,8 +52,6 @@ def theta_basis(scene: Scene, scheme=None, *, s=None, amplitude: str | None = No
     """
     if not isinstance(scene, Scene):
         raise ValueError(f"`scene` must be a jaxrod.Scene, got {type(scene).__name__}.")
-    if scene.medium is not None:
-        raise ValueError("`theta_basis` is the vacuum's map: a scene with a medium is not taken.")
     if any(mode.is_bvp for mode in scene.drive.modes):
         raise ValueError("`theta_basis` needs initial-value modes (gamma/delta), not `bvp`.")
     scheme = as_scheme(scene.settings.scheme if scheme is None else scheme)
@@ -51,7 +60,16 @@ def theta_basis(scene: Scene, scheme=None, *, s=None, amplitude: str | None = No
     )
     if s is None:
         s = np.linspace(0.0, float(scene.rod.length), scene.settings.points + 1)
-    return _theta_basis(scene, scheme, jnp.asarray(s, jnp.result_type(float)), amplitude)
+    s = jnp.asarray(s, jnp.result_type(float))
+    if scene.medium is not None:
+        check_medium_options(scene.rod, scene.medium, scheme.name, amplitude)
+        return _medium_theta_basis(scene, scheme, s)
+    return _theta_basis(scene, scheme, s, amplitude)
+
+
+@eqx.filter_jit
+def _medium_theta_basis(scene, scheme, s):
+    return medium_theta_basis(scheme, scene, s)
 
 
 @eqx.filter_jit

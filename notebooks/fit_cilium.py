@@ -265,3 +265,62 @@ display(Image(os.path.join(out_dir, "loss.png")))
 # the model's solution space, not a measurement of the cilium's stiffness. E, $\rho$ and the radius
 # scale enter only as combinations (see the report), and no value here should be quoted as the
 # cilium's radius.
+
+# %% [markdown]
+# ## The same cilium in water: a refit with drag
+# A cilium beats in water, at a Reynolds number near $10^{-4}$: its inertia is negligible and the
+# fluid's drag is what the elastic forces balance (issue 27; `jaxrod.model._medium`). The fit
+# above is in a vacuum, where the only time scale is the rod's inertia. Here the same data are
+# refitted with a medium on the base scene (`--scene` with `[medium]`): a rod of the cilium's
+# 10 µm, $\xi_\parallel = \xi_\perp/2$, a mass per length $10^{-5}$ of $\xi_\perp/\omega$ (the
+# viscous limit), and $E$ chosen so that the uniform rod has the sperm number
+# $\mathrm{Sp} = L(\xi_\perp\omega/B)^{1/4} = 3.6$, about that of a 0.2 µm axoneme with
+# $B \approx 25$ pN µm² in water at this beat's frequency. In the viscous limit only $B/\xi_\perp$
+# enters the shapes, so the radius scale stands for it; the report's statements say what the data
+# determine. The numbers are reported as they come: whether the drag makes a passive rod carry more
+# of an actively driven beat is the question.
+
+# %%
+water_scene = os.path.join(os.path.dirname(out_dir), "cilium_in_water.toml")
+P_beat = 2 * np.pi / T
+zeros = "gamma = [0, 0, 0, 0], delta = [0, 0, 0, 0]"
+modes_toml = ", ".join(f"{{ m = {m}, {zeros} }}" for m in (1, 2, 3))
+R0, XI, SP = 0.1, 1.0, 3.6
+E = (L**4 * XI * P_beat / SP**4) / (np.pi * R0**4 / 4)  # Sp^4 = L^4 xi omega / (E pi R^4 / 4)
+with open(water_scene, "w") as fh:
+    fh.write(
+        f"""[scene]
+name = "cilium-in-water"
+description = "a passive rod of the cilium's length in water (the viscous limit), Sp = {SP}"
+
+[rod]
+length = {L!r}
+radius = {R0!r}
+density = {1e-5 * XI / P_beat!r}
+youngs_modulus = {E!r}
+
+[medium]
+normal = {XI!r}
+tangential = {XI / 2!r}
+
+[drive]
+P = {P_beat!r}
+modes = [{modes_toml}]
+
+[solve]
+scheme = "continuous"
+"""
+    )
+water_dir = os.path.join(os.path.dirname(out_dir), "cilium_fit_water")
+water_args = [a if a != out_dir else water_dir for a in args] + ["--scene", water_scene]
+assert cli.main(water_args) == 0
+water = json.load(open(os.path.join(water_dir, "report.json")))
+for name, rep in (("vacuum", report), ("water", water)):
+    print(
+        f"{name:7s}: RMS {rep['rms']['data_units']:.4g} µm "
+        f"({rep['rms']['fraction_of_L']:.2%} of L), "
+        f"{rep['optimisation']['seconds']:.0f} s"
+    )
+for line in water["identifiability"]["statements"]:
+    if "Stiffness regime" in line or "R(s)" in line or "radius scale" in line:
+        print("-", line)

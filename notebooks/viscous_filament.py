@@ -271,3 +271,9 @@ fig.tight_layout()
 # mean of $B$) is one choice among several (Peng, Elfring & Pak's own constraint and drive may
 # differ from this notebook's). Whether the optimised profiles soften or stiffen towards the tip
 # can be read off the left panel and compared with their statement above.
+#
+# At full size (60 Adam steps; `python notebooks/viscous_filament.py`, 4 min 56 s on two cores,
+# 2026-12-25) the held heave gained +27.9 % with $B(L)/B(0) = 0.058$, softer towards the tip, and
+# the hinged heave +33.0 % with $B(L)/B(0) = 7.38$, stiffer towards the tip: the directions Peng,
+# Elfring & Pak state for clamped and hinged filaments, with gains below their 37 % and still
+# rising (+3.0 % and +11.2 % after 10 steps, the size CI runs and the outputs stored here).

@@ -48,6 +48,11 @@ SLOW = {
         "test_damped_modes_closed_form",
         "test_damped_modes_tapered_rod_counted",
         "test_modes_command_in_a_medium",
+        "test_damped_modes_of_the_seed_model_with_varying_density",
+    ),
+    "test_fit_medium": (  # fits and gradients through the complex solves
+        "test_nondimensionalisation_is_exact_in_a_medium",
+        "test_stiffness_of_a_hinged_heave_filament_is_recovered",
     ),
     "test_bad_input": (
         "test_blowup_is_reported",
@@ -273,6 +278,7 @@ FULL = {
     ),
     "test_expm": ("test_second_derivatives_in_every_order_agree_with_differences",),
     "test_fit_batch": ("test_batch_fit_recovers_each_target_and_reports_a_broken_one",),
+    "test_fit_medium": ("test_a_batch_in_a_medium_is_each_target_alone",),
     "test_fitting": (
         "test_synthetic_recovery_from_centerlines",
         "test_tip_only_recovery_where_identifiable",
@@ -355,6 +361,7 @@ GROUP_SECONDS = {
     "test_consistent": 145,
     "test_sweep": 170,
     "test_fit_batch": 150,
+    "test_fit_medium": 150,
     "test_spectral": 110,
     "test_fitting_tip": 100,
     "test_gradients": 100,

@@ -337,7 +337,7 @@ def test_fitting_nondimensionalisation_is_exact_for_the_consistent_model(mass):
 
 
 def test_fitting_refuses_what_the_consistent_model_has_not():
-    """The consistent model has no prefix scheme, and fits have no medium yet: named errors."""
+    """The consistent model has no prefix scheme, and `drag` needs a medium: named errors."""
     import fitting
 
     rod = jaxrod.Rod(1.0, 0.1, model="consistent")
@@ -349,11 +349,10 @@ def test_fitting_refuses_what_the_consistent_model_has_not():
     config = fitting.FitConfig(fit=("gamma", "delta"), scheme="prefix")
     with pytest.raises(fitting.FitConfigError, match="consistent.*prefix"):
         fitting.build_problem(target, config, scene)
-    # a medium the fit would drop (its scenes are rebuilt in a vacuum): refused, not ignored
-    wet = jaxrod.Scene(rod, scene.drive, medium=jaxrod.Viscous(1.0, 0.5))
-    config = fitting.FitConfig(fit=("gamma", "delta"), scheme="continuous")
-    with pytest.raises(fitting.FitConfigError, match="medium"):
-        fitting.build_problem(target, config, wet)
+    # a drag factor without a medium to scale (fits in a medium: tests/test_fit_medium.py)
+    config = fitting.FitConfig(fit=("gamma", "delta", "drag"), scheme="continuous")
+    with pytest.raises(fitting.FitConfigError, match="'drag'.*no medium"):
+        fitting.build_problem(target, config, scene)
 
 
 def test_bad_combinations_are_named():

@@ -71,6 +71,20 @@ def test_response_closed_form():
     assert np.allclose(np.asarray(resp.phase), np.angle(want), atol=1e-8)
 
 
+def test_response_closed_form_of_the_seed_model():
+    """The seed's (4.4) in a medium (rho -> rho~): a uniform rod so thin (R = 1e-3, B = 1) that
+    its rotary term omega^2 rho I / B is 1e-11 of k^2 has the filament's closed form to 1e-8."""
+    B, mu, xi, L, h, phase = 1.0, 1.0, 0.5, 1.0, 1e-3, 0.4
+    R = 1e-3
+    rod = jaxrod.Rod(L, R, density=mu, youngs_modulus=B / (np.pi * R**4 / 4))
+    water = jaxrod.Viscous(normal=xi, tangential=xi / 2)
+    resp = jaxrod.frequency_response(rod, OMEGAS, jaxrod.Heaved(h, phase), "free", medium=water)
+    assert bool(np.all(resp.ok))
+    got = np.asarray(resp.tip_cos) + 1j * np.asarray(resp.tip_sin)
+    want = np.array([_tip(B, mu, xi, w, L, h, phase)[0] for w in OMEGAS])
+    assert np.max(np.abs(got - want) / np.abs(want)) < 1e-8
+
+
 def test_peaks_finite_and_falling_with_drag():
     rod = _rod()
     w1 = CANTILEVER[0] ** 2  # the undamped first resonance (B = mu = L = 1)
@@ -213,3 +227,89 @@ def test_modes_command_in_a_medium(capsys, tmp_path):
     assert "tip phase there" in out
     code = cli.main(["modes", str(path), "--png", str(tmp_path / "m.png")])
     assert code == 2 and "not computed yet" in capsys.readouterr().err
+
+
+def _seed_shooting(omega, s, row="complex"):
+    r"""The seed model's damped shape at complex `omega` by SciPy shooting of (4.4) with
+    $\rho \to \tilde\rho = \rho + i\xi_\perp/\omega$ (`jaxrod.model._medium`): $b'''' = c_0 b -
+    c_2 b'' - c_3 b'''$, $c_0 = \omega^2\tilde\rho/B$, $c_2 = \omega^2\rho I/B$, $c_3 = B'/B$, from
+    the clamped base ($b' = b'' = 0$) to the free tip ($b = 0$, $b''' - \tilde g b'' = 0$,
+    $\tilde g = \tilde\rho'/\tilde\rho$; `row="vacuum"` takes the vacuum's real $\rho'/\rho$
+    instead). `(Y, Theta)` with $Y = -b'/(\omega^2\tilde\rho)$, $\Theta = -b''/(\omega^2
+    \tilde\rho)$, scaled to 1 where $|Y|$ is largest, and the tip matrix's singular value ratio."""
+    from scipy.integrate import solve_ivp
+
+    E, L = 1e7, 1.0
+
+    def radius(x):
+        return 0.02 * (1 - 0.5 * x)
+
+    def rho(x):
+        return 1.0 + 0.8 * x
+
+    def xi(x):
+        return 0.3 * (1 - 0.5 * x)
+
+    def rho_t(x):
+        return rho(x) + 1j * xi(x) / omega
+
+    def rhs(x, b):
+        inertia = np.pi * radius(x) ** 4 / 4
+        B = E * inertia
+        dB = E * np.pi * radius(x) ** 3 * (-0.5 * 0.02)  # d/ds of E pi R^4 / 4
+        c0 = omega**2 * rho_t(x) / B
+        c2 = omega**2 * rho(x) * inertia / B
+        return [b[1], b[2], b[3], c0 * b[0] - c2 * b[2] - dB / B * b[3]]
+
+    cols = []
+    for start in ([1, 0, 0, 0], [0, 0, 0, 1]):
+        sol = solve_ivp(
+            rhs, (0.0, L), np.asarray(start, complex), "DOP853", t_eval=s, rtol=1e-13, atol=1e-16
+        )
+        cols.append(sol.y)
+    g = (0.8 + 1j * (-0.15) / omega) / rho_t(L) if row == "complex" else 0.8 / rho(L)
+    tip = np.array(
+        [[c[0, -1] for c in cols], [c[3, -1] - g * c[2, -1] for c in cols]], dtype=complex
+    )
+    _, sv, vh = np.linalg.svd(tip)
+    c = np.conj(vh[-1])
+    b1 = c[0] * cols[0][1] + c[1] * cols[1][1]
+    b2 = c[0] * cols[0][2] + c[1] * cols[1][2]
+    mass = omega**2 * rho_t(s)
+    y, theta = -b1 / mass, -b2 / mass
+    scale = y[np.argmax(np.abs(y))]
+    return y / scale, theta / scale, sv[-1] / sv[0]
+
+
+def test_damped_modes_of_the_seed_model_with_varying_density():
+    """The seed's (4.4) in a medium: a tapered rod whose density and drag vary along it, so the
+    free tip's no-moment row b''' - g~ b'' has the complex g~ = rho~'/rho~. jaxrod's roots make
+    an independent shooting's tip matrix singular (to 1e-9; with the vacuum's real rho'/rho it
+    is 1e3 times further from singular), its shapes are the shooting's to 1e-8, and with
+    constant density the seed's roots are the consistent model's with J = rho I (the same
+    operator: `jaxrod.model._medium`)."""
+    rod = jaxrod.Rod(
+        1.0, lambda s: 0.02 * (1 - 0.5 * s), density=lambda s: 1.0 + 0.8 * s, youngs_modulus=1e7
+    )
+    water = jaxrod.Viscous(normal=lambda s: 0.3 * (1 - 0.5 * s), tangential=0.1)
+    res = jaxrod.natural_frequencies(rod, 3, "clamped-free", medium=water, shapes=True, points=30)
+    assert res.ok and res.box_count == 3, res.report()
+    s = np.asarray(res.s)
+    for i, w in enumerate(np.asarray(res.omega)):
+        y, theta, singular = _seed_shooting(w, s)
+        assert singular < 1e-9, (i, singular)
+        # the vacuum's real row leaves the tip matrix 1e3 times (and more) further from singular
+        assert _seed_shooting(w, s, row="vacuum")[2] > 1e3 * max(singular, 1e-15)
+        np.testing.assert_allclose(np.asarray(res.y[i]), y, rtol=0, atol=1e-8)
+        top = np.max(np.abs(theta))
+        np.testing.assert_allclose(np.asarray(res.theta[i]), theta, rtol=0, atol=1e-8 * top)
+    # constant density: the seed's operator is the consistent model's with J = rho I
+    uniform = jaxrod.Viscous(normal=0.3, tangential=0.1)
+    R = 0.02
+    seed = jaxrod.Rod(1.0, R, density=1.0, youngs_modulus=1e7)
+    cons = jaxrod.Rod(
+        1.0, R, density=1.0, youngs_modulus=1e7, model="consistent", rotary_inertia=np.pi * R**4 / 4
+    )
+    a = np.asarray(jaxrod.natural_frequencies(seed, 3, "clamped-free", medium=uniform).omega)
+    b = np.asarray(jaxrod.natural_frequencies(cons, 3, "clamped-free", medium=uniform).omega)
+    np.testing.assert_allclose(a, b, rtol=1e-10)

@@ -228,7 +228,7 @@ def test_refusals():
     # damped modes continue from the vacuum's, which a massless rod has none of
     with pytest.raises(ValueError, match=r"damped modes of a rod with `density` 0 .*positive"):
         jaxrod.natural_frequencies(scene, 2, "clamped-free", shapes=False)
-    with pytest.raises(ValueError, match="medium"):
+    with pytest.raises(ValueError, match="initial-value modes"):  # in a medium: test_fit_medium
         jaxrod.theta_basis(scene)
     # a mode whose physical ends were derived for another medium than the scene's
     with pytest.raises(ValueError, match=r"`drive.modes\[0\]`.*viscous medium.*vacuum"):

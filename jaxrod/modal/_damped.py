@@ -50,10 +50,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
-from ..model._boundary import homogeneous_rows
 from ..model._medium import check_medium_options as _check_options
 from ..model._medium import complex_mass, medium_drive_values
-from ._damped_shapes import _balance, complex_fundamental, damped_shapes
+from ._damped_shapes import _balance, complex_fundamental, damped_shapes, end_rows
 from ._mode_shapes import SHAPE_TOL
 
 #: The batch of complex frequencies of one determinant evaluation (one compiled program).
@@ -78,15 +77,9 @@ def _phi_end(rod, medium, omega, opts):
 
 
 def check_medium_options(rod, medium, scheme="continuous"):
-    """The medium's own checks, and the consistent model only: these solves use its operator
-    (`jaxrod.model._medium.medium_operator`)."""
-    _check_options(rod, medium, scheme)
-    if getattr(rod, "model", "seed") != "consistent":
-        raise ValueError(
-            f"`medium` = {medium!r}: resonance curves and damped modes in a medium are built for "
-            f"model='consistent' only (its complex operator), got model={rod.model!r}."
-        )
-    return medium
+    """The medium's own checks (either model: the seed's (4.4) with rho -> rho~ and its complex
+    no-moment row, or the consistent model's operator; `jaxrod.model._medium`)."""
+    return _check_options(rod, medium, scheme)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -102,10 +95,10 @@ def medium_response(rod, medium, omega, codes, drives, opts):
     L = rod.length.astype(dtype)
     eps = jnp.finfo(dtype).eps
     rtol = opts["stepsize_controller"].rtol
-    rows0, _ = homogeneous_rows(rod, codes[0], at_end=False)
-    rows1, _ = homogeneous_rows(rod, codes[1], at_end=True)
 
     def one(w):
+        rows0 = end_rows(rod, medium, codes[0], w[None], at_end=False)[0][0]
+        rows1 = end_rows(rod, medium, codes[1], w[None], at_end=True)[0][0]
         phi, ok = _phi_end(rod, medium, w[None], opts)
         d = _balance(rod, medium, w) ** jnp.arange(4, dtype=dtype)
         phi_t = phi[0] / d[:, None] * d[None, :]
@@ -144,10 +137,10 @@ def _determinant(rod, medium, scale, omega_re, omega_im, codes, opts):
     r"""$D(\omega)$ (real, imaginary parts) at `_BATCH` complex frequencies, and ok."""
     omega = omega_re + 1j * omega_im
     scaled = _Scaled(medium, scale)
-    _, null0 = homogeneous_rows(rod, codes[0], at_end=False)
-    rows1, _ = homogeneous_rows(rod, codes[1], at_end=True)
+    _, null0 = end_rows(rod, scaled, codes[0], omega, at_end=False)
+    rows1, _ = end_rows(rod, scaled, codes[1], omega, at_end=True)
     phi, ok = _phi_end(rod, scaled, omega, opts)
-    m = jnp.einsum("ij,njk,kl->nil", rows1, phi, null0)
+    m = jnp.einsum("nij,njk,nkl->nil", rows1, phi, null0)
     det = m[:, 0, 0] * m[:, 1, 1] - m[:, 0, 1] * m[:, 1, 0]
     return jnp.real(det), jnp.imag(det), ok
 

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 
 from ..model._boundary import homogeneous_rows
-from ..model._medium import complex_mass
+from ..model._medium import complex_mass, medium_end_rows
 from ..schemes import _ode
 from ..schemes._medium import MediumField
 
@@ -37,6 +37,19 @@ def complex_fundamental(rod, medium, omega, points, opts):
             identity=identity,
         )
     return phi[:, :, 0] + 1j * phi[:, :, 1], ok
+
+
+def end_rows(rod, medium, code, omega, at_end: bool):
+    r"""Rows `(n, 2, 4)` and null spaces `(n, 4, 2)` of one homogeneous end at the `(n,)` (complex
+    or real) frequencies: the consistent model's real unit rows (the same at every frequency), or
+    the seed's with its complex no-moment row $b''' - \tilde g\,b''$,
+    $\tilde g = \tilde\rho'/\tilde\rho$ at that frequency
+    (`jaxrod.model._medium.medium_end_rows`)."""
+    if getattr(rod, "model", "seed") == "consistent":
+        rows, null = homogeneous_rows(rod, code, at_end=at_end)
+        n = omega.shape[0]
+        return jnp.broadcast_to(rows, (n, 2, 4)), jnp.broadcast_to(null, (n, 4, 2))
+    return jax.vmap(lambda w: medium_end_rows(rod, medium, code, w, at_end))(omega)
 
 
 def _balance(rod, medium, omega):
@@ -88,8 +101,8 @@ def damped_shapes(rod, medium, omega, codes, s, opts):
     L = rod.length.astype(dtype)
     rtol = opts["stepsize_controller"].rtol
     flip = jnp.asarray([1.0, -1.0, 1.0, -1.0], dtype)
-    _, null0 = homogeneous_rows(rod, codes[0], at_end=False)
-    _, null_l = homogeneous_rows(rod, codes[1], at_end=True)
+    _, null0 = end_rows(rod, medium, codes[0], omega, at_end=False)
+    _, null_l = end_rows(rod, medium, codes[1], omega, at_end=True)
     phi, ok_base = complex_fundamental(rod, medium, omega, s, opts)
     phi_r, ok_tip = complex_fundamental(
         _reflected(rod), _ReflectedMedium(medium, L), omega, L - s, opts
@@ -97,11 +110,11 @@ def damped_shapes(rod, medium, omega, codes, s, opts):
 
     def columns(phi_w, null, d):
         n_t = null / d[:, None]
-        n_t = n_t / jnp.sqrt(jnp.sum(n_t**2, axis=0, keepdims=True))
+        n_t = n_t / jnp.sqrt(jnp.sum(jnp.abs(n_t) ** 2, axis=0, keepdims=True))
         phi_t = phi_w / d[None, :, None] * d[None, None, :]
         return jnp.einsum("mij,jk->mik", phi_t, n_t)  # (N, 4, 2)
 
-    def shape(w, phi_w, phi_rw):
+    def shape(w, phi_w, phi_rw, null0, null_l):
         d = _balance(rod, medium, w) ** jnp.arange(4, dtype=dtype)
         u = columns(phi_w, null0, d)
         v = flip[None, :, None] * columns(phi_rw, flip[:, None] * null_l, d)
@@ -124,5 +137,5 @@ def damped_shapes(rod, medium, omega, codes, s, opts):
         scale = disp[jnp.argmax(jnp.abs(disp))]
         return theta / scale, disp / scale, error
 
-    theta, disp, error = jax.vmap(shape, in_axes=(0, 1, 1))(omega, phi, phi_r)
+    theta, disp, error = jax.vmap(shape, in_axes=(0, 1, 1, 0, 0))(omega, phi, phi_r, null0, null_l)
     return theta, disp, error, ok_base & ok_tip

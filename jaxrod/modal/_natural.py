@@ -261,8 +261,9 @@ def natural_frequencies(
             passed as `rod`): the damped modes, complex $\omega = \omega_r - i\gamma$, by
             continuation in $\xi$ from the vacuum's roots, checked by the argument principle
             (`jaxrod.modal._damped`); returns a `jaxrod.modal._damped.DampedFrequencies`
-            (`omega_r`, `decay`, `quality`, `report()`). Frequencies only (`shapes=True` is a
-            `NotImplementedError`), concrete inputs, ends without loads, `model="consistent"`.
+            (`omega_r`, `decay`, `quality`, `report()`; with `shapes=True` also the complex
+            `y`, `theta`, `shape_error`, `shape_ok`). Concrete inputs, ends without loads,
+            either model (the seed's with its complex no-moment row).
 
     Returns:
         A `jaxrod.NaturalFrequencies` (`omega`, `theta`, `r`, and what they can be trusted for:

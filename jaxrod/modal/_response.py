@@ -159,7 +159,7 @@ def frequency_response(
             `jaxrod.End("free", mass=0.2)`, carries a tip mass or springs).
         solver, stepsize_controller, max_steps, adjoint: as in `jaxrod.natural_frequencies`.
         medium: None (a vacuum), or a `jaxrod.Viscous` (or a Scene's medium, taken from a Scene
-            passed as `rod`): the driven BVP of the damped rod (`model="consistent"`; ends without
+            passed as `rod`): the driven BVP of the damped rod (either model; ends without
             loads), complex at each frequency (`jaxrod.modal._damped`): finite peaks, `tip_cos` and
             `tip_sin` the real and imaginary parts of $Y(L)$ with $y = \mathrm{Re}[Y e^{-i\omega
             t}]$, `phase` its argument.

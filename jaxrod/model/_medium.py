@@ -364,7 +364,8 @@ def medium_end_rows(rod, medium, code, omega, at_end: bool):
     ($\tilde g$ of `medium_log_slope`: complex in the seed's model, 0 in the consistent one)."""
     dtype = jnp.result_type(float)
     s = rod.length.astype(dtype) if at_end else jnp.zeros((), dtype)
-    g = medium_log_slope(rod, medium, s, jnp.asarray(omega, dtype))
+    w = jnp.asarray(omega)  # a complex frequency (damped modes) is kept complex
+    g = medium_log_slope(rod, medium, s, w if jnp.iscomplexobj(w) else w.astype(dtype))
     ctype = g.dtype
     zero, one = jnp.zeros((), ctype), jnp.ones((), ctype)
     e = jnp.eye(4, dtype=ctype)

@@ -198,3 +198,32 @@ def _structure_minimum(rod, medium, points):
     low = jnp.min(jnp.stack([jnp.min(v) for v in values]))
     mu = jnp.min(jax.vmap(rod.density)(points))
     return jnp.where(mu < 0, jnp.minimum(mu, low), low)
+
+
+def medium_theta_basis(scheme, scene, s):
+    r"""$\beta_j(s)$, `(n_modes, 4, N)` complex: $\Theta(s) = \sum_j\beta_j(s)\,(\gamma_j +
+    i\delta_j)$ for a scene with a medium (`jaxrod.theta_basis`); $\beta_j = -\Phi_{2j}/(\omega^2
+    \tilde\mu)$, the column $j$ of the complex fundamental matrix at $Z_2$."""
+    rod, drive, medium = scene.rod, scene.drive, scene.medium
+    check_medium_options(rod, medium, "continuous", "equation")
+    dtype = s.dtype
+    table = _drive.ModeTable.of(drive)
+    omega, omega_modes, _ = _drive.frequencies(table, drive.P, dtype)
+    identity = jnp.zeros((omega.shape[0], 2, 4, 4), dtype).at[:, 0].set(jnp.eye(4, dtype=dtype))
+    phi, _, _, _ = _ode.continuous_fundamental(
+        rod,
+        omega,
+        s,
+        solver=scheme.solver,
+        stepsize_controller=scheme.controller(dtype),
+        max_steps=scheme.max_steps,
+        adjoint=scheme.adjoint,
+        dense_steps=scheme.dense_budget(concrete=False),
+        rows=_ROWS,
+        field=MediumField(rod, medium, omega),
+        identity=identity,
+    )
+    rows = (phi[:, :, 0] + 1j * phi[:, :, 1])[:, table.index, 0, :]  # (N, n_modes, 4): Z2
+    mass = jax.vmap(lambda x: complex_mass(rod, medium, x, omega_modes)[0])(s)  # (N, n_modes)
+    beta = -rows / (omega_modes[None, :, None] ** 2 * mass[:, :, None])
+    return jnp.transpose(beta, (1, 2, 0))
