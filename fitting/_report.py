@@ -130,7 +130,19 @@ def fitted_values(res: FitResult, analysis: dict) -> dict:
             c = analysis["cov"]
             var = c[i, i] + c[j, j] - 2 * c[i, j]
             ratio = float(problem.stiffness_factor(params)) / k
-            e = None if se["log_stiffness_scale"] is None or e is None else math.sqrt(max(var, 0))
+            # the contrast log B - log xi is determined even where each alone is not (in the
+            # viscous limit B and xi scale together): its variance from the covariance, unless
+            # it has weight on a direction the covariance leaves out (numerically zero)
+            contrast = np.zeros(len(analysis["names"]))
+            contrast[i], contrast[j] = 1.0, -1.0
+            sv = np.asarray(analysis["singular_values"])
+            left_out = [  # as `fitting._uncertainty.analyse` leaves them out of the covariance
+                d["vector"]
+                for d, value in zip(analysis["directions"], sv, strict=True)
+                if not value > sv.max() * 1e-13
+            ]
+            hidden = any(abs(np.dot(v, contrast)) > 1e-6 for v in left_out)
+            e = None if hidden or not np.isfinite(var) else math.sqrt(max(var, 0))
             out["stiffness_over_drag"] = {
                 "factor_on_B_over_xi": ratio,
                 "se_factor": None if e is None else ratio * e,

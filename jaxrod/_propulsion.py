@@ -196,6 +196,12 @@ def propulsion(scene: Scene, scheme=None, *, frames=32, panels=16, nodes=8) -> P
             power_tol=tol + error,
             power_error=error,
         )
+    else:
+        validity = dataclasses.replace(
+            validity,
+            power_note="not checked (it is for boundary-value modes whose tip is free: the "
+            "driven end's force then follows from the rod's momentum)",
+        )
     return Propulsion(thrust, force, torque, dissipation, sp, validity)
 
 

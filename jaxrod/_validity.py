@@ -53,6 +53,7 @@ class Validity(eqx.Module):
             own quadrature and time error estimates, `power_error`, and the linear theory's
             neglected order, $\max|\theta|^2$); beyond it, or with `power_error` of
             `POWER_ERROR_LIMIT` or more (the balance not resolved), the result is not `ok`.
+        power_note: why `jaxrod.propulsion` checked no power balance (the report says it).
     """
 
     finite: Bool[Array, ""]
@@ -80,6 +81,7 @@ class Validity(eqx.Module):
     power_out: Float[Array, ""] | None = None
     power_tol: Float[Array, ""] | None = None
     power_error: Float[Array, ""] | None = None
+    power_note: str = eqx.field(static=True, default="")
 
     def _rule(self) -> str:
         if self.quadrature == "grid":
@@ -309,5 +311,7 @@ class Validity(eqx.Module):
                 f" (relative difference {float(self.power_mismatch):.3g}, tolerance "
                 f"{float(self.power_tol):.3g}, of it numerical {float(self.power_error):.3g})"
             )
+        elif self.power_note:
+            lines.append(f"  power balance: {self.power_note}")
         lines += [f"  problem: {p}" for p in self.problems()]
         return "\n".join(lines)

@@ -31,7 +31,10 @@
 #    semi-infinite solution;
 # 3. maximises the thrust over a smooth stiffness profile $B(s)$ at fixed mean stiffness, with
 #    `jax.grad` through the whole simulation, and compares the gain with the best uniform filament
-#    and with what Peng, Elfring & Pak report.
+#    and with what Peng, Elfring & Pak report;
+# 4. measures $B$ from driven shapes: `fitting.fit` in the medium recovers the stiffness of a
+#    hinged-heave filament from noisy synthetic centre-lines within its standard error, and
+#    fitting stiffness and drag together shows that only their ratio is determined.
 #
 # Set `JAXROD_NOTEBOOK_FAST=1` to run at reduced size (CI).
 
@@ -277,3 +280,81 @@ fig.tight_layout()
 # the hinged heave +33.0 % with $B(L)/B(0) = 7.38$, stiffer towards the tip: the directions Peng,
 # Elfring & Pak state for clamped and hinged filaments, with gains below their 37 % and still
 # rising (+3.0 % and +11.2 % after 10 steps, the size CI runs and the outputs stored here).
+
+# %% [markdown]
+# ## 4. Measuring $B$ from driven shapes
+#
+# The optical-trap measurements of actin (Riveline et al. 1997) and the driven-filament
+# experiments read the bending stiffness off the shapes of a filament driven at a known frequency
+# in a fluid of known drag: the shapes fix the wavenumber $(\xi_\perp\omega/B)^{1/4}$, so with
+# $\xi_\perp$ known they fix $B$. Here the data are synthetic: a hinged heave of $0.05L$ at
+# $\mathrm{Sp} = 3$, traced at the points and frames below with Gaussian noise of $10^{-4}L$ on
+# every coordinate. `fitting.fit` starts from a filament 1.5 times too stiff, in the same medium
+# (the base scene's `medium`), fits a factor on the stiffness and the initial conditions
+# $\gamma$/$\delta$ (in a medium $\theta$ has two real functions of $s$ per coefficient:
+# `jaxrod.theta_basis` is complex), and its report gives the standard error.
+
+# %%
+import tempfile  # noqa: E402
+
+import fitting  # noqa: E402
+from fitting import _uncertainty  # noqa: E402
+
+SP_TRUE = 3.0
+B_TRUE = XI * OMEGA / SP_TRUE**4
+true_rod = filament(B_TRUE)
+true_mode = jaxrod.boundary_mode(
+    true_rod, 1, OMEGA, jaxrod.Heaved(0.05, angle="free"), "free", medium=WATER
+)
+truth = jaxrod.Scene(true_rod, jaxrod.Drive(OMEGA, [true_mode]), medium=WATER)
+points, frames = (21, 12) if FAST else (41, 24)
+S = np.linspace(0.0, 1.0, points)
+T = np.linspace(0.0, 1.0, frames, endpoint=False)
+folder = tempfile.mkdtemp()
+target_path = os.path.join(folder, "filament.npz")
+np.savez(target_path, **fitting.synthetic_target(truth, S, T, noise=1e-4, seed=1, period=1.0))
+start_mode = jaxrod.Mode(1.0, [0.0] * 4, [0.0] * 4)
+start_scene = jaxrod.Scene(filament(1.5 * B_TRUE), jaxrod.Drive(OMEGA, [start_mode]), medium=WATER)
+sizes = dict(adam_steps=15, lbfgs_steps=40, polish_steps=10) if FAST else {}
+
+
+def measure(fit):
+    config = fitting.FitConfig(fit=fit, scheme="continuous", starts=1, **sizes)
+    res = fitting.fit(target_path, config, base_scene=start_scene, progress=False)
+    analysis = _uncertainty.analyse(res.problem, res.params)
+    return res, dict(zip(analysis["names"], analysis["se"], strict=True))
+
+
+res, se = measure(("stiffness", "gamma", "delta"))
+B_fit = 1.5 * B_TRUE * math.exp(float(res.params["stiffness"]))
+se_B = B_fit * se["log_stiffness_scale"]
+print(f"{points} points x {frames} frames: RMS residual {res.rms:.3g} L (noise 1e-4 L)")
+print(
+    f"B fitted {B_fit:.5g} +- {se_B:.2g} (1 s.e.), true {B_TRUE:.5g}: "
+    f"{(B_fit - B_TRUE) / se_B:+.2f} standard errors, {100 * (B_fit / B_TRUE - 1):+.1f} %"
+)
+
+# %% [markdown]
+# With both the stiffness and the drag fitted, the data determine only their ratio: without
+# mass the filament's equation $B\,y_{ssss} = -\xi_\perp y_t$ is unchanged when $B$ and
+# $\xi_\perp$ are scaled together. The report finds that direction and gives $B/\xi_\perp$ with
+# its standard error.
+
+# %%
+both, _ = measure(("stiffness", "drag", "gamma", "delta"))
+report = fitting.write_outputs(both, os.path.join(folder, "both"))
+ratio = report["fitted"]["stiffness_over_drag"]
+print(
+    f"factor on B/xi: {ratio['factor_on_B_over_xi']:.5g} +- {ratio['se_factor']:.2g}, "
+    f"true {1 / 1.5:.5g} ({ratio['status']})"
+)
+print(
+    "stiffness alone:", report["fitted"]["stiffness"]["status"],
+    "; drag alone:", report["fitted"]["drag"]["status"],
+)  # fmt: skip
+for line in report["identifiability"]["statements"]:
+    if line.startswith("Undetermined direction"):
+        print("-", line)
+# what this section claims, checked where it runs (CI runs it at reduced size)
+assert abs(B_fit - B_TRUE) < 3 * se_B
+assert abs(ratio["factor_on_B_over_xi"] - 1 / 1.5) < 3 * ratio["se_factor"]

@@ -63,6 +63,15 @@ def test_a_broken_balance_is_flagged(heaved):
     assert "power balance: BROKEN" in bad.report() and "validity: INVALID" in bad.report()
 
 
+def test_a_balance_not_checked_is_said():
+    """A pinned tip takes a force the rod's momentum does not give apart from the base's: no
+    balance is checked, and the report says so instead of staying silent."""
+    v = jaxrod.propulsion(_scene(_rod(1.0, 0.0, 1.0), 20.0, jaxrod.Heaved(HEAVE), tip="pinned"))
+    v = v.validity
+    assert v.power_in is None and bool(v.ok)
+    assert "power balance: not checked" in v.report()
+
+
 def test_an_under_resolved_balance_is_flagged():
     # 4 frames cannot resolve the period's harmonics (the nonlinear frames' second one aliases):
     # the numerical estimate says the balance has less than two digits, it is flagged
