@@ -278,7 +278,12 @@ FULL = {
     ),
     "test_expm": ("test_second_derivatives_in_every_order_agree_with_differences",),
     "test_fit_batch": ("test_batch_fit_recovers_each_target_and_reports_a_broken_one",),
-    "test_fit_medium": ("test_a_batch_in_a_medium_is_each_target_alone",),
+    "test_fit_medium": (
+        "test_a_batch_in_a_medium_is_each_target_alone",
+        # the same recovery, at the same size and seed, is asserted by notebooks/viscous_filament.py
+        # (section 4), which CI runs
+        "test_stiffness_of_a_hinged_heave_filament_is_recovered",
+    ),
     "test_fitting": (
         "test_synthetic_recovery_from_centerlines",
         "test_tip_only_recovery_where_identifiable",
