@@ -97,6 +97,27 @@ def _concrete(*xs):
     return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(xs))
 
 
+def _fundamental_rows(scheme, rod, medium, omega, save):
+    r"""The complex fundamental matrix's rows $Z_2$, $Z_3$ at `save` `(M, n, 2, 4)`, the whole
+    complex $\Phi(L)$ `(n, 4, 4)`, ok and steps: one solve with the scheme's solver."""
+    dtype = save.dtype
+    identity = jnp.zeros((omega.shape[0], 2, 4, 4), dtype).at[:, 0].set(jnp.eye(4, dtype=dtype))
+    phi, phi_end, ok, steps = _ode.continuous_fundamental(
+        rod,
+        omega,
+        save,
+        solver=scheme.solver,
+        stepsize_controller=scheme.controller(dtype),
+        max_steps=scheme.max_steps,
+        adjoint=scheme.adjoint,
+        dense_steps=scheme.dense_budget(concrete=False),
+        rows=_ROWS,
+        field=MediumField(rod, medium, omega),
+        identity=identity,
+    )
+    return phi[:, :, 0] + 1j * phi[:, :, 1], phi_end[:, 0] + 1j * phi_end[:, 1], ok, steps
+
+
 def medium_spatial(scheme, scene, s, *, outputs, amplitude) -> Spatial:
     """`jaxrod.Continuous.spatial` for a scene with a medium (the same layout of points, nodes
     and checks as in a vacuum)."""
@@ -121,23 +142,8 @@ def medium_spatial(scheme, scene, s, *, outputs, amplitude) -> Spatial:
     else:
         extra = []
     save = jnp.concatenate([s, *extra])
-    n = omega.shape[0]
-    identity = jnp.zeros((n, 2, 4, 4), dtype).at[:, 0].set(jnp.eye(4, dtype=dtype))
-    phi, phi_end, ode_ok, steps = _ode.continuous_fundamental(
-        rod,
-        omega,
-        save,
-        solver=scheme.solver,
-        stepsize_controller=scheme.controller(dtype),
-        max_steps=scheme.max_steps,
-        adjoint=scheme.adjoint,
-        dense_steps=scheme.dense_budget(concrete=False),
-        rows=_ROWS,
-        field=MediumField(rod, medium, omega),
-        identity=identity,
-    )
-    phi = phi[:, :, 0] + 1j * phi[:, :, 1]  # (M, n, 2, 4): rows Z2, Z3
-    z0, cond = complex_initial_states(drive, table, phi_end[:, 0] + 1j * phi_end[:, 1])
+    phi, phi_end, ode_ok, steps = _fundamental_rows(scheme, rod, medium, omega, save)
+    z0, cond = complex_initial_states(drive, table, phi_end)
 
     def coef_at(points, phi_p, row):
         z = jnp.einsum("pkj,kj->pk", phi_p[:, table.index, row, :], z0)  # (M, n_modes)
@@ -209,21 +215,8 @@ def medium_theta_basis(scheme, scene, s):
     dtype = s.dtype
     table = _drive.ModeTable.of(drive)
     omega, omega_modes, _ = _drive.frequencies(table, drive.P, dtype)
-    identity = jnp.zeros((omega.shape[0], 2, 4, 4), dtype).at[:, 0].set(jnp.eye(4, dtype=dtype))
-    phi, _, _, _ = _ode.continuous_fundamental(
-        rod,
-        omega,
-        s,
-        solver=scheme.solver,
-        stepsize_controller=scheme.controller(dtype),
-        max_steps=scheme.max_steps,
-        adjoint=scheme.adjoint,
-        dense_steps=scheme.dense_budget(concrete=False),
-        rows=_ROWS,
-        field=MediumField(rod, medium, omega),
-        identity=identity,
-    )
-    rows = (phi[:, :, 0] + 1j * phi[:, :, 1])[:, table.index, 0, :]  # (N, n_modes, 4): Z2
+    phi, _, _, _ = _fundamental_rows(scheme, rod, medium, omega, s)
+    rows = phi[:, table.index, 0, :]  # (N, n_modes, 4): Z2
     mass = jax.vmap(lambda x: complex_mass(rod, medium, x, omega_modes)[0])(s)  # (N, n_modes)
     beta = -rows / (omega_modes[None, :, None] ** 2 * mass[:, :, None])
     return jnp.transpose(beta, (1, 2, 0))
