@@ -17,13 +17,17 @@ $m$ an integer), on composite Gauss-Legendre nodes in $s$:
 - `dissipation` $= \langle\int -\mathbf f\cdot\mathbf v\,ds\rangle \ge 0$, the mean power the fluid
   takes, which in a periodic state equals the mean power the driven end puts in;
 - the power balance (in `validity`: `power_in`, `power_out` = `dissipation`, `power_tol`,
-  `power_error`), where every mode is a BVP with a free tip: the mean power the driven base puts
-  in, $\langle\mathbf F\cdot\dot{\mathbf r}_0 - B\theta'(0)\dot\theta(0)\rangle$, with the
-  driver's force $\mathbf F = \int(\mu\mathbf a - \mathbf f)\,ds$ from the rod's momentum (a free
-  tip exerts none; $\mathbf a$ spectral, like $\mathbf v$) and the moment $-B\theta'(0)$ from the
-  curvature at the base. Over a period the rod's energy returns, so it equals the dissipation;
-  on the nonlinear frames of the linear theory to $O(\max|\theta|^2)$ relative (measured
-  $0.08\max|\theta|^2$): `power_tol` is $\max|\theta|^2$ plus `power_error`, ten times the
+  `power_error`), where every mode is a BVP whose tip takes no power (free, clamped, pinned or
+  sliding: it does not move or takes no force there, and does not turn or takes no moment): the
+  mean power the driven base puts in, $\langle\mathbf F\cdot\dot{\mathbf r}_0 -
+  B\theta'(0)\dot\theta(0)\rangle$, with the driver's force $\mathbf F = \int(\mu\mathbf a -
+  \mathbf f)\,ds$ from the rod's momentum at a free tip ($\mathbf a$ spectral, like
+  $\mathbf v$), from the rod's torque balance about the tip at the others (`_held_tip_drive`),
+  and the moment $-B\theta'(0)$ from the curvature at the base. Over a period the rod's energy
+  returns, so it equals the dissipation; on the nonlinear frames of the linear theory to
+  $O(\max|\theta|^2)$ relative (measured $0.03$ to $0.4\max|\theta|^2$ over the four tips,
+  heaved and pitched bases and $\xi_\perp$ from 2 to 500, the same at heaves of $10^{-2}$ and
+  $10^{-3}$): `power_tol` is $\max|\theta|^2$ plus `power_error`, ten times the
   numerical estimate (the last two Legendre coefficients of the dissipation density on each
   panel, the velocity's content in the highest resolved harmonics, the frames' `quad_error`
   against the motion's size). A mismatch beyond `power_tol`, or a `power_error` of 1 % or
@@ -59,6 +63,7 @@ from ._medium_report import gauss_rule, sperm_numbers
 from ._simulate import simulate
 from ._validity import Validity
 from .model._medium import complex_mass
+from .model._profiles import _is_concrete
 from .model._scene import Scene
 
 
@@ -142,16 +147,15 @@ def propulsion(scene: Scene, scheme=None, *, frames=32, panels=16, nodes=8) -> P
     period = 2 * jnp.pi / P
     t = jnp.arange(frames, dtype=dtype) * (period / frames)
     s, weights = gauss_rule(scene.rod.length, panels, nodes, dtype)
-    # the base (s = 0) first: its angle and curvature give the moment's power
-    res = simulate(
-        scene,
-        scheme,
-        s=jnp.concatenate([jnp.zeros((1,), dtype), s]),
-        t=t,
-        outputs=("r", "theta", "kappa"),
-    )
-    r_all, theta_all = res.r, res.theta
-    r, theta = r_all[:, 1:], theta_all[:, 1:]
+    tip = _tip(scene)
+    # the base (s = 0) first: its angle and curvature give the moment's power; a tip that is
+    # held (its torque balance gives the base's force) last
+    at = [jnp.zeros((1,), dtype), s]
+    if tip == "held":
+        at.append(scene.rod.length.astype(dtype)[None])
+    res = simulate(scene, scheme, s=jnp.concatenate(at), t=t, outputs=("r", "theta", "kappa"))
+    n = s.shape[0]
+    r, theta = res.r[:, 1 : n + 1], res.theta[:, 1 : n + 1]
     # d/dt of the frames, spectrally (the Nyquist harmonic of an even count dropped)
     k = np.fft.fftfreq(frames, d=1.0 / frames)
     if frames % 2 == 0:
@@ -185,9 +189,23 @@ def propulsion(scene: Scene, scheme=None, *, frames=32, panels=16, nodes=8) -> P
     thrust = -(force[0] * jnp.cos(theta0) + force[1] * jnp.sin(theta0))
     _, sp = sperm_numbers(scene, s)
     validity = res.validity
-    if _free_tip(scene):
+    if tip is not None:
         power_in, tol, error = _power_in(
-            scene, nodes, s, weights, t, ik, r_tt, f, y_base_t, y_base_tt, res, density, dissipation
+            scene,
+            tip,
+            nodes,
+            s,
+            weights,
+            t,
+            ik,
+            r,
+            r_tt,
+            f,
+            y_base_t,
+            y_base_tt,
+            res,
+            density,
+            dissipation,
         )
         validity = dataclasses.replace(
             validity,
@@ -199,26 +217,59 @@ def propulsion(scene: Scene, scheme=None, *, frames=32, panels=16, nodes=8) -> P
     else:
         validity = dataclasses.replace(
             validity,
-            power_note="not checked (it is for boundary-value modes whose tip is free: the "
-            "driven end's force then follows from the rod's momentum)",
+            power_note="not checked (it is for boundary-value modes whose tip takes no power: "
+            "free, clamped, pinned or sliding; an initial-value mode's tip is not known)",
         )
     return Propulsion(thrust, force, torque, dissipation, sp, validity)
 
 
-def _free_tip(scene) -> bool:
-    """Every mode a BVP whose tip is free ($Z_0 = Z_3 = 0$ at $s = L$): the tip takes no power
-    and exerts no force, so the driven end's force follows from the rod's momentum."""
+def _tip(scene):
+    r"""`"free"`, `"held"` or None: every mode a BVP whose tip is free ($Z_0 = 0$, no moment:
+    the tip exerts no force, so the driven end's force follows from the rod's momentum), or
+    every mode's tip one that takes no power (one of $y$, the shear and one of $\theta$, the
+    moment zero: clamped, pinned or sliding; its torque balance gives the base's force), or
+    neither (an IVP, a driven or loaded tip, conditions not known when traced)."""
+    kinds = set()
     for mode in scene.drive.modes:
         if not mode.is_bvp:
-            return False
-        at = {o for o, e in zip(mode.bvp.orders, mode.bvp.at_end) if e}
-        if at != {0, 3}:
-            return False
-    return True
+            return None
+        held = set()
+        for bvp in (mode.bvp, mode.bvp_sin):
+            for row, value, end in zip(bvp.rows, bvp.values, bvp.at_end):
+                if not end:
+                    continue
+                if not (_is_concrete(row) and _is_concrete(value)) or np.asarray(value) != 0:
+                    return None
+                row = np.asarray(row)
+                nz = tuple(np.flatnonzero(row))
+                if nz in ((0,), (1,), (2,)):
+                    held.add(("shear", "y", "angle")[nz[0]])
+                elif nz in ((3,), (2, 3)):
+                    held.add("moment")  # b3 (or z_3), or the seed's b3 - g b2
+                else:
+                    return None
+        if not ({"shear", "y"} & held and {"angle", "moment"} & held) or len(held) != 2:
+            return None
+        kinds.add("free" if held == {"shear", "moment"} else "held")
+    return "free" if kinds == {"free"} else "held"
 
 
 def _power_in(
-    scene, nodes, s, weights, t, ik, r_tt, f, y_base_t, y_base_tt, res, density, dissipation
+    scene,
+    tip,
+    nodes,
+    s,
+    weights,
+    t,
+    ik,
+    r,
+    r_tt,
+    f,
+    y_base_t,
+    y_base_tt,
+    res,
+    density,
+    dissipation,
 ):
     r"""`(power_in, tolerance, error)`: the mean power the driven base puts in, the model's
     tolerance of the balance and the numerical error estimate (see the module docstring)."""
@@ -229,10 +280,14 @@ def _power_in(
     theta0 = scene.base_angle.astype(dtype)
     n0 = jnp.stack([-jnp.sin(theta0), jnp.cos(theta0)])  # the heave's direction
     a = r_tt + y_base_tt[:, None, None] * n0[None, None, :]
-    drive_force = jnp.einsum("n,tnc->tc", weights, mu[None, :, None] * a - f)  # (T, 2)
+    g = mu[None, :, None] * a - f  # (T, N, 2): the rate of the rod's momentum less the fluid's
     B0 = jnp.asarray(rod.bending_stiffness(jnp.zeros((), dtype)))
+    if tip == "free":
+        drive = jnp.einsum("n,tnc->tc", weights, g) @ n0  # (T,)
+    else:
+        drive = _held_tip_drive(scene, s, weights, ik, r, g, res, B0, n0)
     theta0_t = jnp.real(jnp.fft.ifft(ik * jnp.fft.fft(res.theta[:, 0])))
-    power = (drive_force @ n0) * y_base_t - B0 * res.kappa[:, 0] * theta0_t
+    power = drive * y_base_t - B0 * res.kappa[:, 0] * theta0_t
     power_in = jnp.mean(power)
     # the numerical error estimate: the quadrature's (the last two Legendre coefficients of the
     # dissipation's density on each panel), the time derivative's (the velocity's content in
@@ -247,12 +302,49 @@ def _power_in(
     tail = jnp.sum(width * jnp.sum(jnp.abs(c[:, -2:]), axis=1))
     scale = jnp.maximum(jnp.abs(dissipation), jnp.finfo(dtype).tiny)
     frames = t.shape[0]
-    vel = jnp.abs(ik)[:, None, None] * jnp.abs(jnp.fft.fft(res.r[:, 1:], axis=0))
+    vel = jnp.abs(ik)[:, None, None] * jnp.abs(jnp.fft.fft(r, axis=0))
     high = np.abs(np.fft.fftfreq(frames, d=1.0 / frames)) >= (frames - 1) // 2
     time_part = jnp.sqrt(jnp.sum(vel[high] ** 2) / jnp.maximum(jnp.sum(vel**2), 1e-300))
-    size = jnp.max(jnp.abs(res.r[:, 1:] - jnp.mean(res.r[:, 1:], axis=0, keepdims=True)))
+    size = jnp.max(jnp.abs(r - jnp.mean(r, axis=0, keepdims=True)))
     frames_part = res.validity.quad_error / jnp.maximum(size, jnp.finfo(dtype).tiny)
     theta2 = res.validity.max_abs_theta**2
     eps = jnp.finfo(dtype).eps
     error = 10 * (tail / scale + time_part + frames_part)
     return power_in, theta2 + 1e3 * eps, error
+
+
+def _held_tip_drive(scene, s, weights, ik, r, g, res, B0, n0):
+    r"""The driver's force along the heave $\hat n_0$ at a tip that takes no power but a force
+    (clamped, pinned, sliding), from the torque balance of the whole rod about its tip.
+
+    With $\mathbf N(s)$ the force the part beyond $s$ exerts on the part before it and
+    $M = B\theta'$ its moment, $\mathbf N' = \mu\mathbf a - \mathbf f =: \mathbf g$ and
+    $M' + \hat t\times\mathbf N = J\theta_{tt}$ ($J$ the rotary inertia: `rotary` in the
+    consistent model, $\rho I$ in the seed's). Integrated over $[0, L]$ (the inner integral
+    exchanged): $\mathbf c\times\mathbf N(0) = \int J\theta_{tt}\,ds - M(L) + M(0) -
+    \int(\mathbf r(L) - \mathbf r)\times\mathbf g\,ds$ with $\mathbf c = \mathbf r(L) -
+    \mathbf r(0)$. That gives the component of $\mathbf N(0)$ across the chord; the one along
+    it, the tension at the base, is of second order in $\theta$ and its power ($\hat c\cdot
+    \hat n_0 = O(\theta)$) of third: it is left out, within the balance's $O(\max|\theta|^2)$.
+    The driver's force is $-\mathbf N(0)$."""
+    rod = scene.rod
+    dtype = s.dtype
+    n = s.shape[0]
+    if rod.model == "consistent":
+        J = jax.vmap(rod.rotary)(s)
+    else:
+        J = jax.vmap(lambda x: rod.density(x) * rod.moment_of_inertia(x))(s)
+    J = jnp.broadcast_to(J, s.shape)
+    theta_tt = jnp.real(
+        jnp.fft.ifft((ik**2)[:, None] * jnp.fft.fft(res.theta[:, 1 : n + 1], axis=0), axis=0)
+    )
+    BL = jnp.asarray(rod.bending_stiffness(rod.length.astype(dtype)))
+    M0, ML = B0 * res.kappa[:, 0], BL * res.kappa[:, -1]
+    r_tip = res.r[:, -1]  # (T, 2)
+    arm = r_tip[:, None, :] - r  # (T, N, 2)
+    lever = (arm[..., 0] * g[..., 1] - arm[..., 1] * g[..., 0]) @ weights  # (T,)
+    cross = (theta_tt * J[None, :]) @ weights - ML + M0 - lever  # c x N(0)
+    c = r_tip - res.r[:, 0]
+    chord = jnp.linalg.norm(c, axis=-1)
+    across = jnp.stack([-c[:, 1], c[:, 0]], axis=-1) / chord[:, None]  # z x c / |c|
+    return -(cross / chord) * (across @ n0)

@@ -63,13 +63,92 @@ def test_a_broken_balance_is_flagged(heaved):
     assert "power balance: BROKEN" in bad.report() and "validity: INVALID" in bad.report()
 
 
+def _filament(B, mu, J, xi, omega, L, base, tip, values):
+    r"""`(Y(s), Y'(s), ...)` at `s = 0` of the uniform filament $BY^{(4)} + \omega^2 J Y'' =
+    \omega^2(\mu + i\xi/\omega)Y$ (no jaxrod): four exponentials $e^{ks}$, $k^2$ the roots of
+    $Bk^4 + \omega^2 J k^2 - \omega^2\tilde\mu = 0$, and two conditions at each end, each a
+    derivative order set to a value, the shear $-BY^{(3)} - \omega^2 J Y'$ (order 3) included."""
+    q = np.roots([B, omega**2 * J, -(omega**2) * (mu + 1j * xi / omega)])
+    k = np.concatenate([np.sqrt(q.astype(complex)), -np.sqrt(q.astype(complex))])
+    shift = np.where(k.real > 0, L, 0.0)
+
+    def row(x, order):
+        e = np.exp(k * (x - shift))
+        return (B * k**3 + omega**2 * J * k) * e if order == 3 else k**order * e
+
+    rows = [row(0.0, o) for o in base] + [row(L, o) for o in tip]
+    c = np.linalg.solve(np.array(rows), np.array(list(values) + [0.0, 0.0], complex))
+    return [k**o * np.exp(-k * shift) @ c for o in range(3)] + [row(0.0, 3) @ c]
+
+
+#: The ends as derivative orders set (3: the shear), and the drives: (base, h, a).
+TIPS = {"clamped": (0, 1), "pinned": (0, 2), "sliding": (1, 3), "free": (2, 3)}
+BASES = {
+    "heave": (jaxrod.Heaved(1e-3, 0.4), (0, 1), 1e-3 * np.exp(0.4j), 0.0),
+    "heave-hinged": (jaxrod.Heaved(1e-3, 0.4, angle="free"), (0, 2), 1e-3 * np.exp(0.4j), 0.0),
+    "pitch": (jaxrod.Pitched(1e-3, 0.4), (0, 1), 0.0, 1e-3 * np.exp(0.4j)),
+}
+
+
+@pytest.mark.parametrize(
+    "tip, drive", [("clamped", "heave"), ("pinned", "heave-hinged"), ("sliding", "heave")]
+)
+def test_the_balance_at_a_tip_that_holds(tip, drive):
+    r"""A clamped, pinned or sliding tip takes no power (it does not move, or takes no force
+    where it moves, and does not turn or takes no moment) but a force: the base's force comes
+    from the rod's torque balance about the tip. The power put in equals the closed form's
+    $\tfrac12\mathrm{Re}(F\bar V) - \tfrac12\mathrm{Re}(B Y^{(2)}\bar\Omega)$ at the base (with
+    rotary inertia: $F = BY^{(3)} + \omega^2 J Y'$) to the linear theory's order, $\max|\theta|^2$,
+    and the dissipation to the same. The terms each case needs: a clamped tip's moment $M(L)$
+    (left out, the power put in is 8 % off), the rotary term $\int J\theta_{tt}$ where the tip
+    moves (left out at the sliding tip: 2e-3 off, against $\max|\theta|^2 = 4\times10^{-6}$;
+    where the tip is held in place its mean power vanishes for constant $J$).
+    """
+    B, mu, J, xi, L = 1.0, 0.5, 0.01, 20.0, 1.0
+    base, orders, h, a = BASES[drive]
+    rod = jaxrod.Rod(L, 0.01, density=mu, stiffness=B, model="consistent", rotary_inertia=J)
+    water = jaxrod.Viscous(normal=xi, tangential=xi / 2)
+    mode = jaxrod.boundary_mode(rod, 1, OMEGA, base, tip, medium=water)
+    v = jaxrod.propulsion(jaxrod.Scene(rod, jaxrod.Drive(OMEGA, [mode]), medium=water)).validity
+    assert v.power_in is not None, v.power_note
+    Y0, dY0, ddY0, shear = _filament(B, mu, J, xi, OMEGA, L, orders, TIPS[tip], (h, a))
+    vel, turn = -1j * OMEGA * Y0, -1j * OMEGA * dY0
+    want = 0.5 * np.real(shear * np.conj(vel)) - 0.5 * np.real(B * ddY0 * np.conj(turn))
+    theta2 = float(v.max_abs_theta) ** 2
+    assert float(v.power_in) == pytest.approx(want, rel=theta2)
+    assert float(v.power_out) == pytest.approx(want, rel=theta2)
+    assert bool(v.power_ok) and float(v.power_mismatch) <= theta2 <= float(v.power_tol)
+
+
+def test_the_two_balances_agree_at_a_free_tip():
+    """At a free tip the base's force follows from the rod's momentum alone; the torque balance
+    about the tip gives it as well (to the linear theory's order: it leaves the tension out)."""
+    from jaxrod import _propulsion
+
+    scene = _scene(_rod(1.0, 0.5, 1.0), 20.0, jaxrod.Heaved(HEAVE))
+    assert _propulsion._tip(scene) == "free"
+    v = jaxrod.propulsion(scene).validity
+    held = _propulsion._tip
+    try:
+        _propulsion._tip = lambda scene: "held"
+        w = jaxrod.propulsion(scene).validity
+    finally:
+        _propulsion._tip = held
+    theta2 = float(v.max_abs_theta) ** 2
+    assert float(w.power_in) == pytest.approx(float(v.power_in), rel=theta2)
+    assert float(w.power_out) == float(v.power_out)
+
+
 def test_a_balance_not_checked_is_said():
-    """A pinned tip takes a force the rod's momentum does not give apart from the base's: no
-    balance is checked, and the report says so instead of staying silent."""
-    v = jaxrod.propulsion(_scene(_rod(1.0, 0.0, 1.0), 20.0, jaxrod.Heaved(HEAVE), tip="pinned"))
-    v = v.validity
+    """An initial-value mode's tip is whatever the initial values make it: it may take power,
+    and its force is not known. No balance is checked, and the report says so instead of
+    staying silent."""
+    rod = _rod(1.0, 0.5, 1.0)
+    water = jaxrod.Viscous(normal=20.0, tangential=10.0)
+    mode = jaxrod.Mode(1, [0.0, 1e-3, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0])
+    v = jaxrod.propulsion(jaxrod.Scene(rod, jaxrod.Drive(OMEGA, [mode]), medium=water)).validity
     assert v.power_in is None and bool(v.ok)
-    assert "power balance: not checked" in v.report()
+    assert "power balance: not checked" in v.report() and "initial-value" in v.report()
 
 
 def test_an_under_resolved_balance_is_flagged():
