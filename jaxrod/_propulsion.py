@@ -217,18 +217,21 @@ def propulsion(scene: Scene, scheme=None, *, frames=32, panels=16, nodes=8) -> P
     else:
         validity = dataclasses.replace(
             validity,
-            power_note="not checked (it is for boundary-value modes whose tip takes no power: "
-            "free, clamped, pinned or sliding; an initial-value mode's tip is not known)",
+            power_note="not checked (it is for boundary-value modes whose tip takes no mean "
+            "power: free, clamped, pinned or sliding, loaded or not; an initial-value mode's "
+            "tip is not known)",
         )
     return Propulsion(thrust, force, torque, dissipation, sp, validity)
 
 
 def _tip(scene):
-    r"""`"free"`, `"held"` or None: every mode a BVP whose tip is free ($Z_0 = 0$, no moment:
-    the tip exerts no force, so the driven end's force follows from the rod's momentum), or
-    every mode's tip one that takes no power (one of $y$, the shear and one of $\theta$, the
-    moment zero: clamped, pinned or sliding; its torque balance gives the base's force), or
-    neither (an IVP, a driven or loaded tip, conditions not known when traced)."""
+    r"""`"free"`, `"held"` or None: every mode a BVP whose tip exerts no force ($Z_0 = 0$, and
+    no moment or a moment from a rotary inertia or a torsional spring: the driven end's force
+    follows from the rod's momentum), or every mode's tip one that takes no mean power (one of
+    $y$, the shear, or a force from a point mass or a spring, and one of $\theta$, the moment,
+    or a moment from loads: clamped, pinned, sliding or loaded, whose bodies store energy and
+    give it back; its torque balance gives the base's force), or neither (an IVP, a driven
+    tip, conditions not known when traced)."""
     kinds = set()
     for mode in scene.drive.modes:
         if not mode.is_bvp:
@@ -244,11 +247,13 @@ def _tip(scene):
                 nz = tuple(np.flatnonzero(row))
                 if nz in ((0,), (1,), (2,)):
                     held.add(("shear", "y", "angle")[nz[0]])
+                elif nz == (0, 1):
+                    held.add("load")  # a loaded end's force: n_1 = F y (a mass, a spring)
                 elif nz in ((3,), (2, 3)):
                     held.add("moment")  # b3 (or z_3), or the seed's b3 - g b2
                 else:
                     return None
-        if not ({"shear", "y"} & held and {"angle", "moment"} & held) or len(held) != 2:
+        if not ({"shear", "y", "load"} & held and {"angle", "moment"} & held) or len(held) != 2:
             return None
         kinds.add("free" if held == {"shear", "moment"} else "held")
     return "free" if kinds == {"free"} else "held"

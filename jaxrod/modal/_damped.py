@@ -97,8 +97,8 @@ def medium_response(rod, medium, omega, codes, drives, opts):
     rtol = opts["stepsize_controller"].rtol
 
     def one(w):
-        rows0 = end_rows(rod, medium, codes[0], w[None], at_end=False)[0][0]
-        rows1 = end_rows(rod, medium, codes[1], w[None], at_end=True)[0][0]
+        rows0 = end_rows(rod, medium, codes, 0, w[None])[0][0]
+        rows1 = end_rows(rod, medium, codes, 1, w[None])[0][0]
         phi, ok = _phi_end(rod, medium, w[None], opts)
         d = _balance(rod, medium, w) ** jnp.arange(4, dtype=dtype)
         phi_t = phi[0] / d[:, None] * d[None, :]
@@ -137,8 +137,8 @@ def _determinant(rod, medium, scale, omega_re, omega_im, codes, opts):
     r"""$D(\omega)$ (real, imaginary parts) at `_BATCH` complex frequencies, and ok."""
     omega = omega_re + 1j * omega_im
     scaled = _Scaled(medium, scale)
-    _, null0 = end_rows(rod, scaled, codes[0], omega, at_end=False)
-    rows1, _ = end_rows(rod, scaled, codes[1], omega, at_end=True)
+    _, null0 = end_rows(rod, scaled, codes, 0, omega)
+    rows1, _ = end_rows(rod, scaled, codes, 1, omega)
     phi, ok = _phi_end(rod, scaled, omega, opts)
     m = jnp.einsum("nij,njk,nkl->nil", rows1, phi, null0)
     det = m[:, 0, 0] * m[:, 1, 1] - m[:, 0, 1] * m[:, 1, 0]

@@ -9,8 +9,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ..model._boundary import homogeneous_rows
-from ..model._medium import complex_mass, medium_end_rows
+from ..model._boundary import LoadedEnds, homogeneous_rows
+from ..model._medium import complex_mass, medium_end_rows, medium_loaded_rows
 from ..schemes import _ode
 from ..schemes._medium import MediumField
 
@@ -39,12 +39,19 @@ def complex_fundamental(rod, medium, omega, points, opts):
     return phi[:, :, 0] + 1j * phi[:, :, 1], ok
 
 
-def end_rows(rod, medium, code, omega, at_end: bool):
-    r"""Rows `(n, 2, 4)` and null spaces `(n, 4, 2)` of one homogeneous end at the `(n,)` (complex
-    or real) frequencies: the consistent model's real unit rows (the same at every frequency), or
-    the seed's with its complex no-moment row $b''' - \tilde g\,b''$,
-    $\tilde g = \tilde\rho'/\tilde\rho$ at that frequency
-    (`jaxrod.model._medium.medium_end_rows`)."""
+def end_rows(rod, medium, codes, which: int, omega):
+    r"""Rows `(n, 2, 4)` and null spaces `(n, 4, 2)` of end `which` (0: base, 1: tip) at the
+    `(n,)` (complex or real) frequencies. `codes` is the two kinds' indices, or
+    `jaxrod.model._boundary.LoadedEnds` (the rows of a loaded end in the medium,
+    `jaxrod.model._medium.medium_loaded_rows`, formed at each frequency). Without loads: the
+    consistent model's real unit rows (the same at every frequency), or the seed's with its
+    complex no-moment row $b^{(3)} - \tilde g\,b^{(2)}$, $\tilde g = \tilde\rho'/\tilde\rho$ at that
+    frequency (`jaxrod.model._medium.medium_end_rows`)."""
+    at_end = which == 1
+    if isinstance(codes, LoadedEnds):
+        code, loads = codes.kinds[which], codes.loads[which]
+        return jax.vmap(lambda w: medium_loaded_rows(rod, medium, code, loads, w, at_end))(omega)
+    code = codes[which]
     if getattr(rod, "model", "seed") == "consistent":
         rows, null = homogeneous_rows(rod, code, at_end=at_end)
         n = omega.shape[0]
@@ -101,8 +108,8 @@ def damped_shapes(rod, medium, omega, codes, s, opts):
     L = rod.length.astype(dtype)
     rtol = opts["stepsize_controller"].rtol
     flip = jnp.asarray([1.0, -1.0, 1.0, -1.0], dtype)
-    _, null0 = end_rows(rod, medium, codes[0], omega, at_end=False)
-    _, null_l = end_rows(rod, medium, codes[1], omega, at_end=True)
+    _, null0 = end_rows(rod, medium, codes, 0, omega)
+    _, null_l = end_rows(rod, medium, codes, 1, omega)
     phi, ok_base = complex_fundamental(rod, medium, omega, s, opts)
     phi_r, ok_tip = complex_fundamental(
         _reflected(rod), _ReflectedMedium(medium, L), omega, L - s, opts

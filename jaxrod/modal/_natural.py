@@ -372,13 +372,11 @@ def _damped_frequencies(
             "starts from the vacuum's modes, which need a positive density."
         )
     ends = parse_boundary(boundary)
-    if any(isinstance(x, End) for x in ends):
-        raise ValueError(
-            f"A loaded end ({ends!r}) in a viscous medium: its rows would hold the complex mass "
-            "per length, which is not derived yet."
-        )
     base, end = homogeneous(ends[0]), homogeneous(ends[1])
     codes = jnp.asarray([KINDS.index(base), KINDS.index(end)], jnp.int32)
+    if any(isinstance(x, End) for x in ends):  # loaded ends: rows formed at each frequency
+        codes = LoadedEnds(codes, jnp.stack([end_loads(x) for x in ends]))
+    base, end = _label(ends[0], base), _label(ends[1], end)
     kw = dict(solver=solver, stepsize_controller=controller, max_steps=max_steps)
     vacuum = natural_frequencies(rod, n + 1, boundary, shapes=False, **kw)
     if not bool(jnp.all(vacuum.frequency_ok)):

@@ -198,11 +198,6 @@ def frequency_response(
     drives = jnp.stack([end_drive(base), end_drive(end)]).astype(dtype)
     if medium is not None:
         check_medium_options(rod, medium, "continuous")
-        if isinstance(codes, LoadedEnds):
-            raise ValueError(
-                f"A loaded end (base={base!r}, end={end!r}) in a viscous medium: its rows would "
-                "hold the complex mass per length, which is not derived yet."
-            )
         disp, angle, cond, error, ok = medium_response(rod, medium, omega, codes, drives, opts)
     else:
         disp, angle, cond, error, ok = _response(rod, omega, codes, drives, opts)

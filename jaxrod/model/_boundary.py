@@ -52,8 +52,8 @@ With `model="consistent"` the unknown is $z = (n_1, -\omega^2\mu y, -\omega^2\mu
 per length $\mu$, except that no moment is exactly $z_3 = 0$ ($g = 0$ in the rows below). In a
 viscous medium (`jaxrod.model._medium`) the rows are these and a driven end's values complex,
 with $\rho \to \tilde\rho = \rho + i\xi_\perp/\omega$: in the seed's model the no-moment row
-$b''' - (\tilde\rho'/\tilde\rho)b''$ is complex (`medium_end_rows`); loaded ends in a medium
-are refused (their rows would hold $\tilde\rho$ too, not derived yet).
+$b''' - (\tilde\rho'/\tilde\rho)b''$ is complex (`medium_end_rows`), and a loaded end's
+rows hold $\tilde\rho$ (`medium_loaded_rows`; its point loads take no drag).
 
 Why this module is long: it is the one table from every kind of end (classical, driven, loaded;
 vacuum and medium) to rows, values and null spaces of $b$ or $z$, each beside the derivation it
@@ -68,7 +68,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._medium import as_medium, check_medium_options, medium_drive_values, medium_end_rows
+from ._medium import (
+    as_medium,
+    check_medium_options,
+    medium_drive_values,
+    medium_end_rows,
+    medium_loaded_rows,
+)
 from ._profiles import _is_concrete, _scalar
 from ._scene import BVP, Mode, Rod
 
@@ -162,7 +168,9 @@ class End(eqx.Module):
     `jaxrod.natural_frequencies`, `jaxrod.frequency_response`, `jaxrod.boundary_bvp` and
     `jaxrod.boundary_mode` (so `jaxrod.simulate`) take loaded ends, in either model (the rows in $b$
     or $z$ are derived in `loaded_rows`; they depend on $\omega$, so a BVP holds them at its mode's
-    $\omega = mP$). A loaded end is not driven: drive the other end.
+    $\omega = mP$), in a vacuum or a viscous medium (`medium_loaded_rows`: the same conditions,
+    the state scaled by $\tilde\rho$; the loads take no drag). A loaded end is not driven: drive
+    the other end.
 
     Args:
         kind: `"free"`, `"pinned"`, `"sliding"` (or `"clamped"`, which carries nothing).
@@ -395,17 +403,6 @@ def end_conditions(rod: Rod, codes, which: int, omega):
     return homogeneous_rows(rod, codes[which], at_end=which == 1)
 
 
-def _refuse_loaded_in_medium(medium, *ends):
-    if medium is None:
-        return
-    for end in ends:
-        if isinstance(end, End):
-            raise ValueError(
-                f"A loaded end ({end!r}) in a viscous medium: its rows would hold the complex "
-                "mass per length, which is not derived yet; use ends without loads in a medium."
-            )
-
-
 def end_rows(rod: Rod, omega, end, at_end: bool, medium=None):
     r"""The two conditions of one end: `rows (2, 4)`, `values (2, 2)` and `null (4, 2)`.
 
@@ -417,9 +414,10 @@ def end_rows(rod: Rod, omega, end, at_end: bool, medium=None):
     the complex condition's value: $-\omega^2\tilde\mu\,h e^{i\phi}$ for a heave.
     """
     end = as_end(end)
-    _refuse_loaded_in_medium(medium, end)
     dtype = jnp.result_type(float)
-    if isinstance(end, End):  # rows that depend on omega; an undriven end: values 0
+    if isinstance(end, End) and medium is not None:  # the same, with rho -> rho~
+        rows, null = medium_loaded_rows(rod, medium, kind_code(end), end_loads(end), omega, at_end)
+    elif isinstance(end, End):  # rows that depend on omega; an undriven end: values 0
         rows, null = loaded_rows(rod, kind_code(end), end_loads(end), omega, at_end)
     elif medium is not None and rod.model != "consistent":  # rho~'/rho~ in the no-moment row
         rows, null = medium_end_rows(rod, medium, kind_code(end), omega, at_end)
@@ -509,7 +507,6 @@ def boundary_bvp(rod: Rod, omega, base="clamped", end="free", medium=None) -> tu
         raise ValueError(f"`rod` must be a jaxrod.Rod, got {type(rod).__name__}.")
     base, end = as_end(base, "base"), as_end(end, "end")
     medium = check_medium_options(rod, as_medium(medium), "continuous")
-    _refuse_loaded_in_medium(medium, base, end)
     if _is_concrete(omega):
         w = np.asarray(omega, dtype=float)
         if w.shape != () or not (np.isfinite(w) and w > 0):

@@ -391,6 +391,62 @@ def medium_end_rows(rod, medium, code, omega, at_end: bool):
     return rows[code], null[code]
 
 
+def medium_loaded_rows(rod, medium, code, loads, omega, at_end: bool):
+    r"""Rows `(2, 4)` and null-space basis `(4, 2)` of one loaded end (`jaxrod.End`: a point
+    mass $M$, its rotary inertia $J_e$, springs $k$, $\kappa$) in a medium at the (real or
+    complex) frequency `omega`: `jaxrod.model._boundary.loaded_rows` with $\rho \to \tilde\rho$.
+
+    The end's conditions are the vacuum's, $n_1 = F y$ and $B\theta' = G\theta$ ($F = \pm(\omega^2
+    M - k)$, $G = \pm(\omega^2 J_e - \kappa)$, + at $s = L$): the fluid acts on the rod per
+    length and a point load has no length, so it takes no drag. Only the state's scale changes:
+    $y = -Z_1/(\omega^2\tilde\mu)$, $\theta = -Z_2/(\omega^2\tilde\mu)$ and the moment
+    $B\theta' = -B(Z_3 - \tilde g Z_2)/(\omega^2\tilde\mu)$ ($\tilde g$ of `medium_log_slope`),
+    so the rows are $f \propto (\omega^2\tilde\mu, F, 0, 0)$ and $m \propto (0, 0, -(B\tilde g +
+    G), B)$, with $\hat f \propto (-F, \omega^2\tilde\mu, 0, 0)$ and $\hat m \propto (0, 0, B,
+    B\tilde g + G)$ completing the null spaces (bilinearly, $f\cdot\hat f = m\cdot\hat m = 0$);
+    each is scaled to unit length (a positive factor: the roots and the argument of a
+    determinant built from them do not change). Without drag they are the vacuum's rows."""
+    dtype = jnp.result_type(float)
+    s = rod.length.astype(dtype) if at_end else jnp.zeros((), dtype)
+    w = jnp.asarray(omega)
+    w = w if jnp.iscomplexobj(w) else w.astype(dtype)
+    mass, _ = complex_mass(rod, medium, s, w)
+    g = medium_log_slope(rod, medium, s, w)
+    ctype = mass.dtype
+    w2 = w**2
+    sign = 1.0 if at_end else -1.0
+    force = (sign * (w2 * loads[0] - loads[2])).astype(ctype)
+    moment = (sign * (w2 * loads[1] - loads[3])).astype(ctype)
+    a = w2 * mass
+    B = rod.bending_stiffness(s).astype(ctype)
+    p = B * g + moment
+    zero = jnp.zeros((), ctype)
+    e = jnp.eye(4, dtype=ctype)
+    nf = jnp.sqrt(jnp.abs(a) ** 2 + jnp.abs(force) ** 2)
+    nm = jnp.sqrt(jnp.abs(p) ** 2 + jnp.abs(B) ** 2)
+    f = jnp.stack([a, force, zero, zero]) / nf
+    f_hat = jnp.stack([-force, a, zero, zero]) / nf
+    m = jnp.stack([zero, zero, -p, B]) / nm
+    m_hat = jnp.stack([zero, zero, B, p]) / nm
+    rows = jnp.stack(
+        [
+            jnp.stack([e[1], e[2]]),  # clamped
+            jnp.stack([e[1], m]),  # pinned
+            jnp.stack([f, m]),  # free
+            jnp.stack([e[2], f]),  # sliding
+        ]
+    )
+    null = jnp.stack(
+        [
+            jnp.stack([e[0], e[3]], axis=-1),
+            jnp.stack([e[0], m_hat], axis=-1),
+            jnp.stack([f_hat, m_hat], axis=-1),
+            jnp.stack([f_hat, e[3]], axis=-1),
+        ]
+    )
+    return rows[code], null[code]
+
+
 def check_medium_options(rod, medium, scheme: str, amplitude: str | None = None):
     """`medium`, after refusing what a medium is not built for: the prefix scheme and the
     appendix's amplitude (in either model, `"seed"` or `"consistent"`).
