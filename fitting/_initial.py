@@ -171,9 +171,9 @@ def build_problem(
     amplitude = config.amplitude or base_scene.settings.amplitude
     if base_scene.medium is not None and (scheme, amplitude) != ("continuous", "equation"):
         raise P.FitConfigError(
-            "the base scene has a medium, which has only scheme='continuous' and "
-            f"amplitude='equation' (jaxrod.model._medium); got scheme={scheme!r}, "
-            f"amplitude={amplitude!r}."
+            "the base scene has a medium: fits in a medium take scheme='continuous' (the "
+            "complex theta basis is the continuous scheme's) and amplitude='equation' "
+            f"(jaxrod.model._medium); got scheme={scheme!r}, amplitude={amplitude!r}."
         )
     if "drag" in config.fit and base_scene.medium is None:
         raise P.FitConfigError(

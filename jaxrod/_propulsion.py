@@ -60,7 +60,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._medium_report import gauss_rule, sperm_numbers
-from ._simulate import simulate
+from ._simulate import as_scheme, simulate
 from ._validity import Validity
 from .model._medium import complex_mass
 from .model._profiles import _is_concrete
@@ -117,7 +117,8 @@ def propulsion(scene: Scene, scheme=None, *, frames=32, panels=16, nodes=8) -> P
         panels, nodes: the composite Gauss-Legendre rule in $s$.
 
     Raises:
-        ValueError: no medium, a mode of non-integer $m$, a base that is not held or driven.
+        ValueError: no medium, a mode of non-integer $m$, a base that is not held or driven,
+            the prefix scheme (its frames are each prefix's own solution, not one rod's).
 
     Example:
         >>> import jax; jax.config.update("jax_enable_x64", True)
@@ -142,6 +143,13 @@ def propulsion(scene: Scene, scheme=None, *, frames=32, panels=16, nodes=8) -> P
     for name, v in (("frames", frames), ("panels", panels), ("nodes", nodes)):
         if not (isinstance(v, (int, np.integer)) and v >= (4 if name == "frames" else 1)):
             raise ValueError(f"`{name}` must be an integer >= 1 (frames >= 4), got {v!r}.")
+    if as_scheme(scene.settings.scheme if scheme is None else scheme).name == "prefix":
+        raise ValueError(
+            "`scheme` = 'prefix' in jaxrod.propulsion: the prefix scheme solves each output "
+            "point's own prefix [0, s_i] (the appendix's reading), so its frames are not one "
+            "rod's motion and the fluid's force on them is no force on a rod; use "
+            "scheme='continuous'."
+        )
     dtype = jnp.result_type(float)
     P = scene.drive.P
     period = 2 * jnp.pi / P

@@ -220,7 +220,8 @@ def test_refusals():
     scene = _scene(rod, 5.0, jaxrod.Heaved(1e-3))
     with pytest.raises(ValueError, match="`scheme`"):
         jaxrod.simulate(scene, "prefix")
-    # the seed's model takes a medium as well (test_medium_models.py), the prefix scheme does not
+    # the seed's model takes a medium as well (test_medium_models.py), in either scheme
+    # (test_medium_prefix.py); the consistent model has no prefix scheme
     seed_mode = jaxrod.boundary_mode(
         jaxrod.Rod(1.0, 0.01), 1, 1.0, jaxrod.Heaved(1e-3), medium=jaxrod.Viscous(1.0, 1.0)
     )

@@ -135,11 +135,18 @@ def test_seed_varying_density_free_tip_has_no_moment():
     assert abs(theta[-1]) > 0.1 * np.max(np.abs(theta))  # (a tip that moves)
 
 
-def test_prefix_scheme_refused_in_a_medium_saying_why():
+def test_the_prefix_scheme_in_a_medium_where_it_is_not_built():
+    """The prefix scheme simulates a rod in a medium (tests/test_medium_prefix.py); the theta
+    basis and the fits in a medium are the continuous scheme's: refused by name."""
     rod = jaxrod.Rod(1.0, 0.01, density=1.0, stiffness=1.0)
     scene = _scene(rod, _water(), jaxrod.Heaved(1e-3))
-    with pytest.raises(ValueError, match=r"`scheme` = 'prefix' with a medium.*complex.*real"):
-        jaxrod.simulate(scene, "prefix", s=np.linspace(0, 1, 5), t=np.zeros(1))
+    res = jaxrod.simulate(scene, "prefix", s=np.linspace(0.5, 1, 5), t=np.zeros(1), throw=False)
+    assert np.all(np.isfinite(np.asarray(res.theta)))
+    ivp = jaxrod.Scene(
+        rod, jaxrod.Drive(P, [jaxrod.Mode(1, [0, 0, 1e-3, 0], [0] * 4)]), medium=_water()
+    )
+    with pytest.raises(ValueError, match=r"`scheme` = 'prefix' with a medium.*'continuous' only"):
+        jaxrod.theta_basis(ivp, s=np.linspace(0, 1, 5), scheme="prefix")
 
 
 @pytest.mark.parametrize("model", ["seed", "consistent"])

@@ -45,7 +45,7 @@ def end_rows(rod, medium, codes, which: int, omega):
     `jaxrod.model._boundary.LoadedEnds` (the rows of a loaded end in the medium,
     `jaxrod.model._medium.medium_loaded_rows`, formed at each frequency). Without loads: the
     consistent model's real unit rows (the same at every frequency), or the seed's with its
-    complex no-moment row $b^{(3)} - \tilde g\,b^{(2)}$, $\tilde g = \tilde\rho'/\tilde\rho$ at that
+    complex no-moment row $b''' - \tilde g\,b''$, $\tilde g = \tilde\rho'/\tilde\rho$ at that
     frequency (`jaxrod.model._medium.medium_end_rows`)."""
     at_end = which == 1
     if isinstance(codes, LoadedEnds):

@@ -120,7 +120,7 @@ def check_model_options(rod, scheme: str, amplitude: str | None = None, medium=N
     Raises:
         ValueError: naming the option and its value.
     """
-    check_medium_options(rod, medium, scheme, amplitude)
+    check_medium_options(rod, medium, scheme, amplitude, schemes=("continuous", "prefix"))
     if getattr(rod, "model", "seed") != "consistent":
         return
     if scheme == "prefix":

@@ -99,8 +99,14 @@ share (`medium_end_rows`; real where $\tilde g$ is, e.g. constant $\rho$ and $\x
 is $b' = -\omega^2\tilde\rho\,h e^{i\phi}$, a pitch $b'' = -\omega^2\tilde\rho\,a e^{i\phi}$, as in
 the consistent model. The output is $\Theta = -b''/(\omega^2\tilde\rho)$ and the curvature
 $\Theta' = -(b''' - \tilde g\,b'')/(\omega^2\tilde\rho)$ (the vacuum's `amplitude="equation"`
-reading with $\rho \to \tilde\rho$). The prefix scheme stays refused in either model: it freezes
-the real coefficients of (4.4) per prefix and takes exponentials of a real companion matrix.
+reading with $\rho \to \tilde\rho$).
+
+*The prefix scheme* (the appendix's reading, seed model only) freezes the coefficients at each
+prefix's end $s_i$, now with the complex $c_0 = \omega^2\tilde\rho(s_i)/B(s_i)$: the exact
+exponential of the complex companion matrix per prefix, a complex initial state per prefix
+(the BVP's conditions at the prefix's end), $\Theta = -b''/(\omega^2\tilde\rho(s_i))$ and the
+frozen curvature $-b'''/(\omega^2\tilde\rho(s_i))$ ($\tilde g = 0$ within a frozen prefix, as
+$\rho'$ is in a vacuum) (`jaxrod.schemes._prefix`).
 
 **The uniform filament.** For constant $B$, $\tilde\mu$ and $J = 0$: $B Y'''' = \omega^2\tilde\mu
 Y$, $Y = \sum_j c_j e^{k_j s}$ with $k^4 = \omega^2\tilde\mu/B$; without mass $k^4 = i\omega
@@ -447,22 +453,25 @@ def medium_loaded_rows(rod, medium, code, loads, omega, at_end: bool):
     return rows[code], null[code]
 
 
-def check_medium_options(rod, medium, scheme: str, amplitude: str | None = None):
-    """`medium`, after refusing what a medium is not built for: the prefix scheme and the
-    appendix's amplitude (in either model, `"seed"` or `"consistent"`).
+def check_medium_options(
+    rod, medium, scheme: str, amplitude: str | None = None, schemes=("continuous",)
+):
+    """`medium`, after refusing what a medium is not built for: a scheme not in `schemes` (the
+    spatial stage of `jaxrod.simulate` has both; the theta basis, the fits and the modal
+    analysis the continuous one) and the appendix's amplitude (in either model, `"seed"` or
+    `"consistent"`).
 
     Raises:
         ValueError: naming the option and its value.
     """
     if medium is None:
         return None
-    if scheme != "continuous":
+    if scheme not in schemes:
         raise ValueError(
-            f"`scheme` = {scheme!r} with a medium: the drag makes the mass per length complex "
-            "(mu -> mu + i xi/omega, jaxrod.model._medium) and the prefix scheme freezes the real "
-            "coefficients of the seed's (4.4) per prefix (exponentials of a real companion "
-            "matrix); only scheme='continuous' integrates the complex system of a rod in a "
-            "medium."
+            f"`scheme` = {scheme!r} with a medium: this path integrates the complex system of a "
+            "rod in a medium (mu -> mu + i xi/omega, jaxrod.model._medium) with "
+            + " or ".join(f"scheme={x!r}" for x in schemes)
+            + " only."
         )
     if amplitude is not None and amplitude != "equation":
         raise ValueError(

@@ -268,18 +268,26 @@ def prefix_fundamental_diffrax(
 
     Each prefix is solved in the unit variable $x \in [0, 1]$ ($d\Phi/dx = s_i A_i \Phi$), so all
     prefixes share the save points `unit_x` (`(Q,)`). Returns `(Phi (N, Q, n, 4, 4), ok, steps)`.
+    A complex `c0` (a medium) gives a complex $\Phi$, integrated as its real and imaginary parts
+    (a real state `(n, 2, 4, 4)`, as `jaxrod.schemes._medium.MediumField` does).
     """
     import diffrax
 
     n = c0.shape[1]
     dtype = s_points.dtype
+    split = jnp.iscomplexobj(c0)
     order = jnp.argsort(unit_x)
     ts = jnp.asarray(unit_x, dtype)[order]
     inverse = jnp.argsort(order)
+    eye = jnp.broadcast_to(jnp.eye(4, dtype=dtype), (n, 4, 4))
+    y0 = jnp.stack([eye, jnp.zeros_like(eye)], axis=1) if split else eye
 
     def one(c0_i, c2_i, c3_i, s_i):
         def field(x, phi, args):
-            return s_i * _companion_apply(c0_i, c2_i, c3_i, phi)
+            if not split:
+                return s_i * _companion_apply(c0_i, c2_i, c3_i, phi)
+            out = s_i * _companion_apply(c0_i, c2_i, c3_i, phi[:, 0] + 1j * phi[:, 1])
+            return jnp.stack([jnp.real(out), jnp.imag(out)], axis=1).astype(dtype)
 
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(field),
@@ -287,14 +295,17 @@ def prefix_fundamental_diffrax(
             t0=jnp.zeros((), dtype),
             t1=jnp.ones((), dtype),
             dt0=None,
-            y0=jnp.broadcast_to(jnp.eye(4, dtype=dtype), (n, 4, 4)),
+            y0=y0,
             saveat=diffrax.SaveAt(ts=ts),
             stepsize_controller=stepsize_controller,
             max_steps=max_steps,
             adjoint=adjoint,
             throw=False,
         )
-        return sol.ys[inverse], sol.result == diffrax.RESULTS.successful, sol.stats["num_steps"]
+        ys = sol.ys[inverse]
+        if split:
+            ys = ys[:, :, 0] + 1j * ys[:, :, 1]
+        return ys, sol.result == diffrax.RESULTS.successful, sol.stats["num_steps"]
 
     phi, ok, steps = jax.vmap(one)(c0, c2, c3, s_points)
     return phi, jnp.all(ok), jnp.max(steps)

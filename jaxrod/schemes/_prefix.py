@@ -16,8 +16,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model._consistent import check_model_options
+from ..model._medium import complex_mass, medium_operator
 from ..model._options import amplitude_factor, default_tolerances
 from . import _drive, _expm, _ode, _quadrature
+from ._medium import complex_initial_states
 from ._quadrature import GaussPanels
 from ._scheme import AbstractScheme, Spatial, structure_minimum
 from ._time import AbstractTimeEvaluation, Auto
@@ -110,14 +112,14 @@ class Prefix(AbstractScheme):
         L = rod.length.astype(prefixes.dtype)
         return _ode.prefix_fundamental_expm(c0, c2, c3, jnp.asarray(sigma), L, squarings)
 
-    def fundamental(self, rod, omega, pts, unit):
+    def fundamental(self, rod, omega, pts, unit, medium=None):
         r"""$\Phi_i$ at `pts[i] * unit` for each prefix by the diffrax `solver`:
-        `(Np, Q, n, 4, 4)`, ok, steps."""
+        `(Np, Q, n, 4, 4)` (complex in a `medium`), ok, steps."""
         import diffrax
 
         check_model_options(rod, "prefix")
         dtype = pts.dtype
-        c0, c2, c3 = _ode.frozen_operator(rod, omega, pts)  # (Np, n)
+        c0, c2, c3 = _frozen(rod, medium, omega, pts)  # (Np, n)
         rtol, atol = default_tolerances(dtype)
         controller = self.stepsize_controller or diffrax.PIDController(rtol=rtol, atol=atol)
         return _ode.prefix_fundamental_diffrax(
@@ -132,7 +134,7 @@ class Prefix(AbstractScheme):
             adjoint=self.adjoint or diffrax.RecursiveCheckpointAdjoint(),
         )
 
-    def _exact(self, rod, drive, table, omega, pts, nodes, panels):
+    def _exact(self, rod, drive, table, omega, pts, nodes, panels, medium=None):
         r"""$b''$ at the quadrature nodes of each prefix and $b'''$ at its end, exactly.
 
         The frozen ODE has constant coefficients, so on panels of width $h = s_i/p$
@@ -141,14 +143,18 @@ class Prefix(AbstractScheme):
         state vectors are carried across the panels (a scan of $4\times4$ products), and only the
         row of $\Phi(xh)$ that gives $b''$ is formed at the nodes.
 
+        In a `medium` the coefficients and the states are complex (`_frozen`,
+        `_initial_states`): one complex state per mode in place of the cos and sin components.
+
         Returns:
-            `(b2 (Np, Q, n_modes, 2), b3_end (Np, n_modes, 2), bvp_cond)`, with the `Q` nodes
-            ordered as Gauss (panel-major), Kronrod, then the end; `Q = 1` when `panels = 0`.
+            `(b2 (Np, Q, n_modes, c), b3_end (Np, n_modes, c), bvp_cond)`, with the `Q` nodes
+            ordered as Gauss (panel-major), Kronrod, then the end; `Q = 1` when `panels = 0`;
+            `c` is 2 (cos, sin) in a vacuum, 1 (complex) in a medium.
         """
         dtype = pts.dtype
         L = rod.length.astype(dtype)
         squarings = _ode._MAX_SQUARINGS if self.squarings is None else self.squarings
-        c0, c2, c3 = _ode.frozen_operator(rod, omega, pts)  # (Np, n)
+        c0, c2, c3 = _frozen(rod, medium, omega, pts)  # (Np, n)
         mu, a30, a32, a33 = _ode.balanced_companion(c0, c2, c3, L)
         width = pts / max(panels, 1)
         shift = _ode.unbalance(
@@ -158,8 +164,8 @@ class Prefix(AbstractScheme):
             end = _power(shift, max(panels, 1))
             phi_end = jnp.stack([jnp.stack(row, axis=-1) for row in end], axis=-2)
         else:  # y0 = gamma/delta: no end matrix is needed
-            phi_end = jnp.zeros(pts.shape + (len(table.distinct), 4, 4), dtype)
-        y0, cond = _drive.initial_states(drive, table, phi_end, pts)  # (Np, n_modes, 2, 4)
+            phi_end = jnp.zeros(pts.shape + (len(table.distinct), 4, 4), c0.dtype)
+        y0, cond = _initial_states(drive, table, phi_end, pts, medium)  # (Np, n_modes, c, 4)
         idx = table.index
         step = jnp.stack([jnp.stack([x[:, idx] for x in row]) for row in shift])  # (4,4,Np,nm)
         v0 = jnp.moveaxis(y0, -1, 0)  # (4, Np, nm, 2)
@@ -188,7 +194,8 @@ class Prefix(AbstractScheme):
 
     def spatial(self, scene, s, *, outputs, amplitude) -> Spatial:
         rod, drive = scene.rod, scene.drive
-        check_model_options(rod, "prefix", amplitude, getattr(scene, "medium", None))
+        medium = getattr(scene, "medium", None)
+        check_model_options(rod, "prefix", amplitude, medium)
         dtype = s.dtype
         k, p = self.quadrature.nodes, self.quadrature.panels
         table = _drive.ModeTable.of(drive)
@@ -201,13 +208,17 @@ class Prefix(AbstractScheme):
         # Unit positions on [0, 1]: Gauss nodes of p panels, their Kronrod nodes, then the end (1).
         ux, uw = _quadrature.gauss_legendre_unit(k)
         kx = _quadrature.kronrod_unit(k)[0]
-        rho = jax.vmap(rod.density)(pts)  # frozen per prefix
-        f = amplitude_factor(
-            amplitude, omega_modes[None, :], m_modes[None, :], drive.P, rho[:, None]
-        )
+        if medium is None:
+            rho = jax.vmap(rod.density)(pts)  # frozen per prefix
+            f = amplitude_factor(
+                amplitude, omega_modes[None, :], m_modes[None, :], drive.P, rho[:, None]
+            )
+        else:  # Theta = -b''/(omega^2 rho~), rho~ frozen per prefix
+            mass = jax.vmap(lambda x: complex_mass(rod, medium, x, omega_modes)[0])(pts)
+            f = -1.0 / (omega_modes[None, :] ** 2 * mass)
         panels = p if need_r else 0
         if self.solver is None:
-            b2, b3_end, cond = self._exact(rod, drive, table, omega, pts, k, panels)
+            b2, b3_end, cond = self._exact(rod, drive, table, omega, pts, k, panels, medium)
             ode_ok, steps = jnp.array(True), jnp.array(0)
         else:
             if need_r:
@@ -215,14 +226,16 @@ class Prefix(AbstractScheme):
                 unit = np.concatenate([(lefts + ux / p).ravel(), (lefts + kx / p).ravel(), [1.0]])
             else:
                 unit = np.ones(1)
-            phi, ode_ok, steps = self.fundamental(rod, omega, pts, unit)
+            phi, ode_ok, steps = self.fundamental(rod, omega, pts, unit, medium)
             phi_end = phi[:, -1]
-            y0, cond = _drive.initial_states(drive, table, phi_end, pts)  # (Np, n_modes, 2, 4)
+            y0, cond = _initial_states(drive, table, phi_end, pts, medium)  # (Np, n_modes, c, 4)
             b2 = _drive.rows(phi, table, y0[:, None], 2)  # (Np, Q, n_modes, 2)
             b3_end = _drive.rows(phi_end, table, y0, 3)
         coef = f[:, None, :, None] * b2  # (Np, Q, n_modes, 2)
-        theta_end = coef[:, -1]
         kappa_end = f[:, :, None] * b3_end
+        if medium is not None:  # the complex amplitude as (cos, sin) = (Re, Im)
+            coef, kappa_end = _cos_sin(coef, dtype), _cos_sin(kappa_end, dtype)
+        theta_end = coef[:, -1]
         n_out = s.shape[0] if need_points else 0
         nodes = check = layout = None
         if need_r:
@@ -254,12 +267,43 @@ class Prefix(AbstractScheme):
         )
 
 
+def _frozen(rod, medium, omega, pts):
+    r"""The frozen companion coefficients `(c0, c2, c3)`, each `(Np, n)`: the seed's (4.4) at each
+    prefix's end, with the complex $c_0 = \omega^2\tilde\rho/B$ in a `medium` (the last row of
+    `jaxrod.model._medium.medium_operator`)."""
+    if medium is None:
+        return _ode.frozen_operator(rod, omega, pts)
+    a = jax.vmap(lambda x: medium_operator(rod, medium, x, omega))(pts)  # (Np, n, 4, 4)
+    return a[..., 3, 0], -a[..., 3, 2], -a[..., 3, 3]
+
+
+def _initial_states(drive, table, phi_end, pts, medium):
+    r"""Each prefix's initial states `(Np, n_modes, c, 4)` and the largest BVP condition: the
+    vacuum's cos and sin components (`c = 2`, `_drive.initial_states`), or in a `medium` one
+    complex state per mode (`c = 1`: the BVP's cos values the real parts, its sin values the
+    imaginary; `jaxrod.schemes._medium.complex_initial_states`), an empty prefix's BVP taken
+    by continuity from the first non-empty one, as in a vacuum."""
+    if medium is None:
+        return _drive.initial_states(drive, table, phi_end, pts)
+    z0, cond = jax.vmap(lambda p: complex_initial_states(drive, table, p))(phi_end)
+    empty = pts <= 0
+    first = jnp.argmax(~empty)
+    z0 = jnp.where(empty[:, None, None], z0[first], z0)
+    cond = jnp.max(jnp.where(empty, 1.0, cond))
+    return z0[:, :, None, :], cond
+
+
+def _cos_sin(x, dtype):
+    """A complex amplitude `(..., 1)` as its cos and sin coefficients `(..., 2)`: (Re, Im)."""
+    return jnp.concatenate([jnp.real(x), jnp.imag(x)], axis=-1).astype(dtype)
+
+
 @eqx.filter_jit
 def _squarings_jit(scene, s):
     table = _drive.ModeTable.of(scene.drive)
     omega, _, _ = _drive.frequencies(table, scene.drive.P, s.dtype)
     pts = jnp.concatenate([s, scene.rod.length.astype(s.dtype)[None]])
-    c0, c2, c3 = _ode.frozen_operator(scene.rod, omega, pts)
+    c0, c2, c3 = _frozen(scene.rod, getattr(scene, "medium", None), omega, pts)
     return _ode.squarings_needed(c0, c2, c3, pts, scene.rod.length.astype(s.dtype))
 
 
