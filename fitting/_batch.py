@@ -1,5 +1,7 @@
-r"""Batch fits: many targets, each fitted as `fitting.fit` would, as one vmapped optimisation per
-group of same-shaped problems.
+r"""Batch fits: many targets, each fitted as `fitting.fit` would, per group of same-shaped
+problems through the group's compiled programs: one after another (`schedule="sequential"`, the
+default on CPU: each target's steps are its own) or as one vmapped optimisation
+(`schedule="vmap"`, the default on accelerators; below).
 
 A *member* is one start of one target. The members of a group (targets whose problems have the
 same structure and array shapes: the same options and sampling) are stacked into one `Problem`
@@ -25,11 +27,21 @@ resumes a group where it stopped. `DIR/batch.json` names the batch: another batc
 is refused unless `force`.
 
 Times: a target's `seconds` (its report's `optimisation.seconds` and its `summary.csv` row) and
-`timings_s` are its *group's* wall time in this call, shared by every target of the group (one
-vmapped optimisation runs them all; none has a time of its own): `timings_s` holds each phase's
-time and `setup` (stacking the members, the final losses), and adds up to `seconds`.
-`info["batch"]` says how many targets shared it. The sum of the rows' `seconds` over a group
-counts its time once per target.
+`timings_s` are its own wall time in this call when its group runs sequentially (the group's
+first target's holds the compilations), and its *group's* when vmapped, shared by every target of
+the group (one vmapped optimisation runs them all; none has a time of its own, and the sum of the
+rows' `seconds` over a group counts its time once per target): `timings_s` holds each phase's time
+and `setup` (stacking the members, the final losses), and adds up to `seconds`. `info["batch"]`
+says which.
+
+*Sequential or vmapped* (measured in-process on two cores, three synthetic targets of the demo
+rod with different radius shapes and noise, 15 points x 10 frames, 10 + 40 + 10 steps; one run
+each): sequential 319 s in all (its first target 210 s, the next two 9.4 s and 7.4 s), vmapped
+296 s (the group 209 s), the loop of single fits 453 s (one fit 186 s, its programs compiled
+again for each target: they close over the problem); every target's loss the same in all three
+to the 7 digits printed. With cheap steps the lockstep costs little; with a slow member (a hard
+line search, a broken target) it costs that member's steps for every member (the issue's
+measurement: 8x one fit), while sequential members cost their own. Hence sequential on CPU.
 """
 
 from __future__ import annotations
@@ -378,9 +390,10 @@ def fit_batch(
     max_steps: int | None = None,
     devices=None,
     scene_path=None,
+    schedule: str | None = None,
 ) -> list[BatchEntry]:
-    """Fit every target (vmapped per group of same-shaped problems); write each target's outputs
-    and `DIR/summary.csv` and `DIR/summary.zarr`.
+    """Fit every target (per group of same-shaped problems, sharing its compiled programs);
+    write each target's outputs and `DIR/summary.csv` and `DIR/summary.zarr`.
 
     Args:
         targets: target paths, folders or glob patterns (`expand_targets`).
@@ -396,6 +409,12 @@ def fit_batch(
         max_steps: stop each group after this many steps in this call (resume later).
         devices: devices to shard the members over (default this process's).
         scene_path: the base scene's file, if any: no output may replace it.
+        schedule: `"vmap"` (a group's targets as one vmapped optimisation, in lockstep: every
+            step costs its slowest member's), `"sequential"` (a group's targets one after
+            another, each with its own line searches, through the same compiled programs: a
+            vmap of its starts only), or None (default): `"sequential"` on CPU, where the
+            lockstep makes the batch cost its slowest member's steps times its size
+            (`SCHEDULES`), `"vmap"` on accelerators, where the members run side by side.
 
     Before any work `out_dir` is checked (`check_batch_out`): never a target or the base scene,
     never a file or an unwritable place, and no file a member writes may be an input.
@@ -407,11 +426,11 @@ def fit_batch(
         One `BatchEntry` per target, in order (`status` `"pending"` for a group stopped by
         `max_steps`).
     """
-    from tqdm.auto import tqdm
-
-    from . import _report
 
     config = FitConfig() if config is None else config
+    schedule = default_schedule(devices) if schedule is None else schedule
+    if schedule not in SCHEDULES:
+        raise FitConfigError(f"`schedule` must be one of {SCHEDULES}, got {schedule!r}.")
     if config.method == "lm":
         raise FitConfigError(
             "`method` 'lm' is not batched yet: fit each target with `fitting.fit` "
@@ -466,85 +485,122 @@ def fit_batch(
         # targets were given, each from its own state
         items.sort(key=lambda item: (item[5], os.path.realpath(item[0].path)))
         key = _digest(key, [(item[5], os.path.realpath(item[0].path)) for item in items])
-        t0 = time.perf_counter()
         panels = max(int(p.quad_panels) for _, _, p, _, _, _ in items)
-        members, owners = [], []
-        for idx, (e, target, problem, params0, info, _) in enumerate(items):
-            problem = dataclasses.replace(problem, quad_panels=panels)
-            items[idx] = (e, target, problem, params0, info, items[idx][5])
-            for k in range(config.starts):
-                p = (
-                    dict(params0)
-                    if k == 0
-                    else _perturbed_start(problem, params0, target, k, config.seed)
-                )
-                members.append((problem, {kk: jnp.asarray(v) for kk, v in p.items()}))
-                owners.append(idx)
-        fns = _GroupFns(config, _sharding(len(members), devices))
-        ckpt = os.path.join(out_dir, ".batch", f"{key[:16]}.npz")
-        if restart and os.path.exists(ckpt):
-            os.remove(ckpt)
-        os.makedirs(os.path.dirname(ckpt), exist_ok=True)
-        total = sum(n for _, _, n, _, _ in _phases(config))
-        bar = tqdm(
-            total=total,
-            desc=f"fit batch ({len(items)} targets)",
-            unit="step",
-            leave=False,
-            disable=(not progress) if progress is not None else None,
-        )
-
-        def tick(name, step, n_max, active, loss, bar=bar):
-            bar.update(1)
-            bar.set_postfix(phase=name, active=active)
-
-        out = _run_group(members, config, ckpt, fns, tick, max_steps)
-        bar.close()
-        if out is None:
-            continue  # stopped by max_steps: the entries stay pending
-        params, losses, histories, failed, timings = out
-        seconds = time.perf_counter() - t0
-        for idx, (e, target, problem, params0, info, fingerprint) in enumerate(items):
-            mine = [m for m, o in enumerate(owners) if o == idx]
-            ok = [m for m in mine if not failed[m] and np.isfinite(losses[m])]
-            folder = os.path.join(out_dir, e.stem)
-            if not ok:
-                e.status = "failed"
-                e.reason = failed[mine[0]] or "the loss is not finite at the end of every start"
-                _finish(e, folder, fingerprint)
-                continue
-            best = min(ok, key=lambda m: losses[m])
-            res = _result(
-                problem,
-                params[best],
-                losses[best],
-                params,
-                losses,
-                histories,
-                mine,
-                info,
-                seconds,
-                target,
-                config,
-                timings,
-                len(items),
-            )
-            res.info["best_start"] = mine.index(best)
-            try:
-                _report.write_outputs(res, folder, base_spec=base_spec, pictures=pictures)
-            except Exception as err:  # noqa: BLE001 - one target's report must not stop the rest
-                if compiled_code_missing(err):
-                    raise
-                e.status, e.reason = "failed", f"writing the outputs failed: {err!r}"
-                _finish(e, folder, fingerprint)
-                continue
-            e.status, e.result = "ok", res
-            e.row = _row(res, folder)
-            _finish(e, folder, fingerprint)
-        if ckpt is not None and os.path.exists(ckpt):
-            os.remove(ckpt)
+        for idx, item in enumerate(items):
+            items[idx] = (item[0], item[1], dataclasses.replace(item[2], quad_panels=panels))
+            items[idx] += item[3:]
+        # one set of compiled programs per group: its shapes are its members' (the starts of
+        # one target when sequential, of all its targets when vmapped)
+        per_run = config.starts if schedule == "sequential" else config.starts * len(items)
+        fns = _GroupFns(config, _sharding(per_run, devices))
+        runs = [items] if schedule == "vmap" else [[item] for item in items]
+        for run in runs:
+            run_key = key if schedule == "vmap" else _digest(key, run[0][5])
+            _run_targets(
+                run, len(items), run_key, config, fns, out_dir, restart, progress, max_steps,
+                base_spec, pictures, schedule,
+            )  # fmt: skip
     write_summary(entries, out_dir)
     return entries
+
+
+#: How a group's targets are run (`fit_batch`'s `schedule`).
+SCHEDULES = ("sequential", "vmap")
+
+
+def default_schedule(devices=None) -> str:
+    """`"sequential"` where the devices are CPUs (a lockstep vmap costs its slowest member's
+    line searches at every step), else `"vmap"`."""
+    devices = list(jax.local_devices() if devices is None else devices)
+    return "sequential" if all(d.platform == "cpu" for d in devices) else "vmap"
+
+
+def _run_targets(
+    run, group_size, key, config, fns, out_dir, restart, progress, max_steps, base_spec, pictures,
+    schedule,
+):  # fmt: skip
+    """Fit the targets of `run` (all of a group when vmapped, one when sequential) through the
+    group's compiled `fns`, and write each one's outputs; their entries are updated."""
+    from tqdm.auto import tqdm
+
+    from . import _report
+
+    items = run
+    t0 = time.perf_counter()
+    members, owners = [], []
+    for idx, (e, target, problem, params0, info, _) in enumerate(items):
+        for k in range(config.starts):
+            p = (
+                dict(params0)
+                if k == 0
+                else _perturbed_start(problem, params0, target, k, config.seed)
+            )
+            members.append((problem, {kk: jnp.asarray(v) for kk, v in p.items()}))
+            owners.append(idx)
+    ckpt = os.path.join(out_dir, ".batch", f"{key[:16]}.npz")
+    if restart and os.path.exists(ckpt):
+        os.remove(ckpt)
+    os.makedirs(os.path.dirname(ckpt), exist_ok=True)
+    total = sum(n for _, _, n, _, _ in _phases(config))
+    bar = tqdm(
+        total=total,
+        desc=f"fit batch ({len(items)} targets)" if len(items) > 1 else f"fit {items[0][0].stem}",
+        unit="step",
+        leave=False,
+        disable=(not progress) if progress is not None else None,
+    )
+
+    def tick(name, step, n_max, active, loss, bar=bar):
+        bar.update(1)
+        bar.set_postfix(phase=name, active=active)
+
+    out = _run_group(members, config, ckpt, fns, tick, max_steps)
+    bar.close()
+    if out is None:
+        return  # stopped by max_steps: the entries stay pending
+    params, losses, histories, failed, timings = out
+    seconds = time.perf_counter() - t0
+    for idx, (e, target, problem, params0, info, fingerprint) in enumerate(items):
+        mine = [m for m, o in enumerate(owners) if o == idx]
+        ok = [m for m in mine if not failed[m] and np.isfinite(losses[m])]
+        folder = os.path.join(out_dir, e.stem)
+        if not ok:
+            e.status = "failed"
+            e.reason = failed[mine[0]] or "the loss is not finite at the end of every start"
+            _finish(e, folder, fingerprint)
+            continue
+        best = min(ok, key=lambda m: losses[m])
+        res = _result(
+            problem,
+            params[best],
+            losses[best],
+            params,
+            losses,
+            histories,
+            mine,
+            info,
+            seconds,
+            target,
+            config,
+            timings,
+            len(items),
+            group_size,
+            schedule,
+        )
+        res.info["best_start"] = mine.index(best)
+        try:
+            _report.write_outputs(res, folder, base_spec=base_spec, pictures=pictures)
+        except Exception as err:  # noqa: BLE001 - one target's report must not stop the rest
+            if compiled_code_missing(err):
+                raise
+            e.status, e.reason = "failed", f"writing the outputs failed: {err!r}"
+            _finish(e, folder, fingerprint)
+            continue
+        e.status, e.result = "ok", res
+        e.row = _row(res, folder)
+        _finish(e, folder, fingerprint)
+    if os.path.exists(ckpt):
+        os.remove(ckpt)
 
 
 def _result(
@@ -561,6 +617,8 @@ def _result(
     config,
     timings,
     shared_by,
+    group_size=None,
+    schedule="vmap",
 ):
     problem = _as_floats(problem)
     best_params = {k: jnp.asarray(v) for k, v in best_params.items()}
@@ -575,10 +633,17 @@ def _result(
     info = dict(info)
     # the group's wall time, shared by its targets: the phases and the rest add up to `seconds`
     info["timings_s"] = {"setup": max(seconds - sum(timings.values()), 0.0), **timings}
-    info["batch"] = (
-        f"vmapped with the other targets of its group ({shared_by} in all): `seconds` and "
-        "`timings_s` are the group's wall time, shared by them"
-    )
+    if schedule == "vmap":
+        info["batch"] = (
+            f"vmapped with the other targets of its group ({shared_by} in all): `seconds` and "
+            "`timings_s` are the group's wall time, shared by them"
+        )
+    else:
+        info["batch"] = (
+            f"fitted alone, through the compiled programs its group shares ({group_size} "
+            "target(s)): `seconds` and `timings_s` are its own wall time (the group's first "
+            "target's holds the compilations)"
+        )
     return FitResult(
         problem=problem,
         params=best_params,
@@ -773,6 +838,7 @@ def main_batch(args, config, base_spec, base_scene) -> int:
             progress=False if args.no_progress else None,
             max_steps=args.max_steps,
             scene_path=scene_path,
+            schedule=args.batch_schedule,
         )
     except OutputPathError as err:
         print(f"jaxrod fit: error: {err}", file=sys.stderr)

@@ -149,6 +149,12 @@ def parser() -> argparse.ArgumentParser:
         type=integer(minimum=1, maximum=MAX_INT),
         help="stop after N steps (resume later)",
     )
+    p.add_argument(
+        "--batch-schedule",
+        choices=("sequential", "vmap"),
+        help="several targets: one after another through shared compiled programs "
+        "(default on CPU) or vmapped in lockstep (default on accelerators)",
+    )
     p.add_argument("--no-plots", action="store_true", help="skip the PNGs")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p

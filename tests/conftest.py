@@ -119,6 +119,7 @@ SLOW = {
     "test_fit_batch": (
         "test_batch_fit_recovers_each_target_and_reports_a_broken_one",
         "test_missing_compiled_code_is_not_recorded_as_the_targets_failure",
+        "test_both_schedules_are_each_target_alone",
     ),
     "test_fitting": (
         "test_synthetic_recovery_from_centerlines",
@@ -277,7 +278,11 @@ FULL = {
         "test_examples[docs/how-to/command-line.md]",
     ),
     "test_expm": ("test_second_derivatives_in_every_order_agree_with_differences",),
-    "test_fit_batch": ("test_batch_fit_recovers_each_target_and_reports_a_broken_one",),
+    "test_fit_batch": (
+        "test_batch_fit_recovers_each_target_and_reports_a_broken_one",
+        # four fits' compilations (two alone, two batches): about 8 minutes on two cores
+        "test_both_schedules_are_each_target_alone",
+    ),
     "test_fit_medium": (
         "test_a_batch_in_a_medium_is_each_target_alone",
         # the same recovery, at the same size and seed, is asserted by notebooks/viscous_filament.py

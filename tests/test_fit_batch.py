@@ -1,5 +1,7 @@
 """`jaxrod fit A.npz B.npz ... --out DIR`: a batch of synthetic targets made by `simulate` (the demo
-rod with its radius scaled by 0.85 and 1.15) is fitted as one vmapped optimisation; each recovers
+rod with its radius scaled by 0.85 and 1.15) is fitted through one group's compiled programs (one
+target after another on CPU, vmapped on accelerators; `test_both_schedules_are_each_target_alone`
+compares the two with single fits); each recovers
 its own radius (the true log R at the knots within 4 of the fit's standard errors: the noise is
 Gaussian, so a correct fit and error estimate fail this with probability ~1e-4 per value); a
 malformed target is reported in the summary and the others are fitted; rerunning the same command
@@ -11,6 +13,7 @@ import json
 import os
 
 import numpy as np
+import pytest
 
 from fitting import demo
 from fitting._batch import member_folder
@@ -80,6 +83,11 @@ def test_batch_fit_recovers_each_target_and_reports_a_broken_one(tmp_path, capsy
         assert (folder / "fit.toml").exists()
         report = json.loads((folder / "report.json").read_text())
         assert report["target"]["path"].endswith(f"{stem}.npz")
+        # on CPU each target is fitted alone through the group's compiled programs, and its
+        # report's timings are its own and add up
+        opt = report["optimisation"]
+        assert "fitted alone" in json.dumps(report)
+        assert sum(opt["timings_s"].values()) == pytest.approx(opt["seconds"], rel=1e-9)
     # the two scalings really differ in the fits (a shared result would pass the above only if
     # the standard errors were huge)
     assert (
@@ -138,3 +146,64 @@ def test_missing_compiled_code_is_not_recorded_as_the_targets_failure(
         assert ("internal error" in err) is not recorded
         done = out / member_folder(tmp_path / "cell.npz") / "batch.json"
         assert done.exists() is recorded
+
+
+def test_both_schedules_are_each_target_alone(tmp_path):
+    """Issue 28, item 4: a batch is as good as fitting each target alone (each member's loss within
+    1 % of its single fit's). Sequentially, the second target compiles no program of the
+    optimisation (the group's programs take the problem as an argument), and each report's
+    timings are its own; vmapped, the group's."""
+    import jax
+
+    import fitting
+    import jaxrod
+    from fitting import _batch
+
+    s = np.linspace(0.0, demo.DEMO_LENGTH, 11)
+    t = np.linspace(0.0, demo.DEMO_PERIOD, 8, endpoint=False)
+    paths = []
+    for i, (k, noise) in enumerate(((0.85, 1.0), (1.15, 3.0))):
+        logr = np.asarray(demo.DEMO_LOG_RADIUS) + np.log(k)
+        scene = demo.demo_scene(radius=jaxrod.LogSpline(logr, demo.DEMO_LENGTH))
+        target = synthetic_target(scene, s, t, noise=noise * demo.DEMO_NOISE, seed=i, period=1.5)
+        paths.append(tmp_path / f"t{i}.npz")
+        np.savez(paths[-1], **target)
+    cfg = fitting.FitConfig(
+        fit=("radius", "gamma", "delta"), knots=3, starts=1, adam_steps=5, lbfgs_steps=20,
+        polish_steps=5,
+    )  # fmt: skip
+    alone = [fitting.fit(str(p), cfg, progress=False).loss for p in paths]
+    compiles, counts = [], []
+    listener = "/jax/core/compile/backend_compile_duration"
+    jax.monitoring.register_event_duration_secs_listener(
+        lambda event, duration, **kw: compiles.append(event) if event == listener else None
+    )
+    run_group = _batch._run_group
+
+    def counted(*args, **kwargs):
+        before = len(compiles)
+        out = run_group(*args, **kwargs)
+        counts.append(len(compiles) - before)
+        return out
+
+    _batch._run_group = counted
+    try:
+        for schedule in ("sequential", "vmap"):
+            counts.clear()
+            entries = fitting.fit_batch(
+                [str(p) for p in paths], tmp_path / schedule, cfg, pictures=False,
+                progress=False, schedule=schedule,
+            )  # fmt: skip
+            for e, want in zip(entries, alone, strict=True):
+                assert e.status == "ok", e.reason
+                assert e.result.loss == pytest.approx(want, rel=1e-2)
+                timings = e.result.info["timings_s"]
+                assert sum(timings.values()) == pytest.approx(e.result.seconds, rel=1e-9)
+            if schedule == "sequential":
+                assert len(counts) == 2 and counts[1] == 0, counts
+                assert entries[0].result.seconds != entries[1].result.seconds
+            else:
+                assert len(counts) == 1
+                assert entries[0].result.seconds == entries[1].result.seconds
+    finally:
+        _batch._run_group = run_group

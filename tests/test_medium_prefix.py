@@ -166,3 +166,31 @@ def test_propulsion_refuses_the_prefix_scheme():
     scene = jaxrod.Scene(rod, jaxrod.Drive(P, [mode]), medium=water)
     with pytest.raises(ValueError, match=r"`scheme` = 'prefix' in jaxrod.propulsion"):
         jaxrod.propulsion(scene, "prefix")
+
+
+def test_a_sweep_in_the_prefix_scheme_stores_no_propulsion(tmp_path):
+    """A sweep of a scene in a medium in the prefix scheme runs; the fluid's force (the continuous
+    scheme's: `jaxrod.propulsion` refuses the prefix scheme) is not stored for it."""
+    import xarray as xr
+
+    from jaxrod.io import read_scene
+    from jaxrod.sweep import SweepPlan, parse_axis, run_sweep
+
+    path = tmp_path / "prefix.toml"
+    path.write_text(
+        "[rod]\nlength = 1.0\nradius = 0.05\ndensity = 1.0\nyoungs_modulus = 2e4\n"
+        "[medium]\nnormal = 2.0\ntangential = 1.0\n"
+        "[drive]\nP = 4.0\n"
+        "modes = [{ m = 1, gamma = [0.0, 0.0, -0.01, 0.002], delta = [0.0, 0.0, 0.003, 0.0] }]\n"
+        '[solve]\npoints = 10\nframes = 8\nscheme = "prefix"\n'
+    )
+    spec = read_scene(str(path))
+    out = tmp_path / "sweep.zarr"
+    report = run_sweep(spec, SweepPlan((parse_axis("medium.normal=1,2"),), chunk=2), out)
+    assert report.complete and report.valid == 2
+    ds = xr.open_zarr(out)
+    assert "thrust" not in ds.data_vars and "power" not in ds.data_vars
+    from jaxrod.metrics import path_length
+
+    cell = jaxrod.simulate(spec.replace_keys(["medium.normal=2.0"]).build())
+    assert float(ds.tip_distance[1]) == pytest.approx(float(path_length(cell.tip)), rel=1e-10)

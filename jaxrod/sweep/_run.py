@@ -128,8 +128,12 @@ def run_sweep(
     solve = spec.solve
     scheme = as_scheme(solve["scheme"] if scheme is None else scheme)
     t = np.linspace(0.0, solve["t_end"], solve["frames"])
+    # what the fluid does, in a medium: `jaxrod.propulsion` (the continuous scheme's: the prefix
+    # scheme's frames are each prefix's own solution, not one rod's motion)
     medium_modes = (
-        len(builder.reference.drive.modes) if builder.reference.medium is not None else None
+        len(builder.reference.drive.modes)
+        if builder.reference.medium is not None and scheme.name != "prefix"
+        else None
     )
     variables = store_variables(builder.has_compare, tips, t.size, medium_modes)
     fingerprint = sweep_fingerprint(

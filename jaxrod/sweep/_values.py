@@ -17,10 +17,10 @@ they can share a structure (`jaxrod.batch._stack.pair_up`), joined by `join_pair
 - `deviation`, `compare_valid`: $\max_{s,t}|r - r_\text{compare}|/L$ and the comparison's validity;
 - `tip` (with `tips=True`): the tip path `(t, xy)`; `quad_panels`; `reason`: why a cell is not
   `valid`/`model_ok` (empty otherwise);
-- only for a scene with a medium: `thrust`, `power` (the mean power dissipated in the fluid) and
-  `Sp` `(mode,)` (the sperm number of each mode), `jaxrod.propulsion` of the cell's scene with
-  the sweep's scheme (its defaults otherwise: one period, 32 frames, 16 x 8 Gauss nodes); its power
-  balance (where it applies) is folded into `valid`.
+- only for a scene with a medium, in the continuous scheme: `thrust`, `power` (the mean power
+  dissipated in the fluid) and `Sp` `(mode,)` (the sperm number of each mode), `jaxrod.propulsion`
+  of the cell's scene with the sweep's scheme (its defaults otherwise: one period, 32 frames,
+  16 x 8 Gauss nodes); its power balance (where it applies) is folded into `valid`.
 
 Where `valid` is false the derived numbers are NaN (`tip_distance`, `deviation`, `tip`), `motion`
 is empty and `self_intersecting` false: read them through `ds.where(ds.valid)`.
@@ -45,7 +45,7 @@ def member_function(scheme, t, kappa_limit, tips):
     distance, turning, r, theta, and with `tips` the tip path) at the default points of a rod of
     that length (a comparison rod's at its cell scene's points); `one(scene, s)` is the same
     function of explicit points."""
-    from .._simulate import simulate
+    from .._simulate import as_scheme, simulate
     from ..metrics import path_length
 
     outputs = ("r", "theta", "tip")
@@ -65,7 +65,7 @@ def member_function(scheme, t, kappa_limit, tips):
         }
         if tips:
             out["tip"] = res.tip
-        if scene.medium is not None:
+        if scene.medium is not None and as_scheme(scheme).name != "prefix":
             from .._propulsion import propulsion
 
             prop = propulsion(scene, scheme)
