@@ -487,8 +487,7 @@ def fit_batch(
         key = _digest(key, [(item[5], os.path.realpath(item[0].path)) for item in items])
         panels = max(int(p.quad_panels) for _, _, p, _, _, _ in items)
         for idx, item in enumerate(items):
-            items[idx] = (item[0], item[1], dataclasses.replace(item[2], quad_panels=panels))
-            items[idx] += item[3:]
+            items[idx] = (*item[:2], dataclasses.replace(item[2], quad_panels=panels), *item[3:])
         # one set of compiled programs per group: its shapes are its members' (the starts of
         # one target when sequential, of all its targets when vmapped)
         per_run = config.starts if schedule == "sequential" else config.starts * len(items)
@@ -525,7 +524,7 @@ def _run_targets(
 
     from . import _report
 
-    items = run
+    items = run  # the targets fitted together here (one when sequential)
     t0 = time.perf_counter()
     members, owners = [], []
     for idx, (e, target, problem, params0, info, _) in enumerate(items):
@@ -583,7 +582,6 @@ def _run_targets(
             target,
             config,
             timings,
-            len(items),
             group_size,
             schedule,
         )
@@ -616,9 +614,8 @@ def _result(
     target,
     config,
     timings,
-    shared_by,
-    group_size=None,
-    schedule="vmap",
+    group_size,
+    schedule,
 ):
     problem = _as_floats(problem)
     best_params = {k: jnp.asarray(v) for k, v in best_params.items()}
@@ -635,7 +632,7 @@ def _result(
     info["timings_s"] = {"setup": max(seconds - sum(timings.values()), 0.0), **timings}
     if schedule == "vmap":
         info["batch"] = (
-            f"vmapped with the other targets of its group ({shared_by} in all): `seconds` and "
+            f"vmapped with the other targets of its group ({group_size} in all): `seconds` and "
             "`timings_s` are the group's wall time, shared by them"
         )
     else:

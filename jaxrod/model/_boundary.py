@@ -68,6 +68,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._end_table import loaded_table
 from ._medium import (
     as_medium,
     check_medium_options,
@@ -366,33 +367,7 @@ def loaded_rows(rod: Rod, code, loads, omega, at_end: bool):
     sign = 1.0 if at_end else -1.0
     force = sign * (w2 * loads[0] - loads[2])
     moment = sign * (w2 * loads[1] - loads[3])
-    a = w2 * rod.density(s)
-    B = rod.bending_stiffness(s)
-    p = B * g + moment
-    zero = jnp.zeros((), dtype)
-    e = jnp.eye(4, dtype=dtype)
-    nf, nm = jnp.sqrt(a**2 + force**2), jnp.sqrt(p**2 + B**2)
-    f = jnp.stack([a, force, zero, zero]) / nf
-    f_hat = jnp.stack([-force, a, zero, zero]) / nf
-    m = jnp.stack([zero, zero, -p, B]) / nm
-    m_hat = jnp.stack([zero, zero, B, p]) / nm
-    rows = jnp.stack(
-        [
-            jnp.stack([e[1], e[2]]),  # clamped
-            jnp.stack([e[1], m]),  # pinned
-            jnp.stack([f, m]),  # free
-            jnp.stack([e[2], f]),  # sliding
-        ]
-    )
-    null = jnp.stack(
-        [
-            jnp.stack([e[0], e[3]], axis=-1),
-            jnp.stack([e[0], m_hat], axis=-1),
-            jnp.stack([f_hat, m_hat], axis=-1),
-            jnp.stack([f_hat, e[3]], axis=-1),
-        ]
-    )
-    return rows[code], null[code]
+    return loaded_table(code, w2 * rod.density(s), force, moment, rod.bending_stiffness(s), g)
 
 
 def end_conditions(rod: Rod, codes, which: int, omega):

@@ -127,6 +127,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._end_table import loaded_table
 from ._profiles import AbstractProfile, Function, _is_concrete, as_profile
 
 #: The rules of `Viscous.from_viscosity`.
@@ -423,34 +424,8 @@ def medium_loaded_rows(rod, medium, code, loads, omega, at_end: bool):
     sign = 1.0 if at_end else -1.0
     force = (sign * (w2 * loads[0] - loads[2])).astype(ctype)
     moment = (sign * (w2 * loads[1] - loads[3])).astype(ctype)
-    a = w2 * mass
     B = rod.bending_stiffness(s).astype(ctype)
-    p = B * g + moment
-    zero = jnp.zeros((), ctype)
-    e = jnp.eye(4, dtype=ctype)
-    nf = jnp.sqrt(jnp.abs(a) ** 2 + jnp.abs(force) ** 2)
-    nm = jnp.sqrt(jnp.abs(p) ** 2 + jnp.abs(B) ** 2)
-    f = jnp.stack([a, force, zero, zero]) / nf
-    f_hat = jnp.stack([-force, a, zero, zero]) / nf
-    m = jnp.stack([zero, zero, -p, B]) / nm
-    m_hat = jnp.stack([zero, zero, B, p]) / nm
-    rows = jnp.stack(
-        [
-            jnp.stack([e[1], e[2]]),  # clamped
-            jnp.stack([e[1], m]),  # pinned
-            jnp.stack([f, m]),  # free
-            jnp.stack([e[2], f]),  # sliding
-        ]
-    )
-    null = jnp.stack(
-        [
-            jnp.stack([e[0], e[3]], axis=-1),
-            jnp.stack([e[0], m_hat], axis=-1),
-            jnp.stack([f_hat, m_hat], axis=-1),
-            jnp.stack([f_hat, e[3]], axis=-1),
-        ]
-    )
-    return rows[code], null[code]
+    return loaded_table(code, w2 * mass, force, moment, B, g)
 
 
 def check_medium_options(
