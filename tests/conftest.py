@@ -15,8 +15,43 @@ if _OPT != "default" and "xla_backend_optimization_level" not in os.environ.get(
 
 import jax  # noqa: E402
 
+from jaxrod.io import fast_cpu_compilation  # noqa: E402
+
+# XLA's classic CPU loop emitters, as the command line compiles (`jaxrod.io.fast_cpu_compilation`):
+# the suite, mostly compilation, takes about 0.6 of the time (a 10-module subset, 2 cores, with
+# the shared cache below: 672 s -> 409 s). JAXROD_TEST_EMITTERS=fusion compiles with XLA's default
+# emitters, as a Python user's process does without `jaxrod.io.configure_application`.
+_EMITTERS = os.environ.get("JAXROD_TEST_EMITTERS", "classic").strip()
+if _EMITTERS not in ("classic", "fusion"):
+    raise ValueError(f"`JAXROD_TEST_EMITTERS` must be 'classic' or 'fusion', got {_EMITTERS!r}.")
+if _EMITTERS == "classic":
+    fast_cpu_compilation()
+
 # the command line's persistent compilation cache stays out of the tests
 os.environ.setdefault("JAXROD_CACHE_DIR", "off")
+
+# One JAX persistent compilation cache for the run, shared by its workers (pytest-xdist starts
+# them with the controller's environment) and emptied at its end (`pytest_sessionfinish`): a
+# program compiled by one test module is read by the next that needs it, since the modules drop
+# their compiled programs (`_release_compiled_programs`). Each run starts empty, as a user's first
+# run does; the key covers the XLA flags above. A file lock around every read and write (JAX's
+# LRU cache takes one when its size is bounded: `filelock`) keeps a worker from reading an entry
+# the other is still writing. JAXROD_TEST_CACHE=off compiles everything in every module.
+_CACHE_ENV = "JAXROD_TEST_CACHE_DIR"
+_CACHE = os.environ.get("JAXROD_TEST_CACHE", "on").strip()
+if _CACHE not in ("on", "off"):
+    raise ValueError(f"`JAXROD_TEST_CACHE` must be 'on' or 'off', got {_CACHE!r}.")
+_OWN_CACHE = False
+if _CACHE == "on":
+    if _CACHE_ENV not in os.environ:  # the controller (or a run without workers)
+        import tempfile
+
+        os.environ[_CACHE_ENV] = tempfile.mkdtemp(prefix="jaxrod-tests-xla-")
+        _OWN_CACHE = True
+    jax.config.update("jax_compilation_cache_dir", os.environ[_CACHE_ENV])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    jax.config.update("jax_compilation_cache_max_size", 16 << 30)  # bounded: reads are locked
 
 # float64 for accuracy: enabled here, at the application edge, never inside the library.
 jax.config.update("jax_enable_x64", True)
@@ -332,6 +367,14 @@ FULL = {
     ),
     "test_superposition": ("test_two_modes_superpose[prefix]",),  # [continuous] stays in CI
 }
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """The controller (or a run without workers) removes the run's compilation cache."""
+    if _OWN_CACHE:
+        import shutil
+
+        shutil.rmtree(os.environ[_CACHE_ENV], ignore_errors=True)
 
 
 def pytest_addoption(parser):

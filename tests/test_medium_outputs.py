@@ -136,7 +136,10 @@ def test_the_two_balances_agree_at_a_free_tip():
         _propulsion._tip = held
     theta2 = float(v.max_abs_theta) ** 2
     assert float(w.power_in) == pytest.approx(float(v.power_in), rel=theta2)
-    assert float(w.power_out) == float(v.power_out)
+    # the power out is the same arithmetic in both programs, equal up to rounding: XLA contracts
+    # each program's multiply-adds as it chooses, and the sums run over thousands of terms
+    eps = float(np.finfo(np.float64).eps)
+    assert float(w.power_out) == pytest.approx(float(v.power_out), rel=1e4 * eps)
 
 
 def test_a_balance_not_checked_is_said():

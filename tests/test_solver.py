@@ -21,6 +21,14 @@ from jaxrod.schemes import _drive, _ode
 EPS = float(jnp.finfo(jnp.float64).eps)
 
 
+def rounding(steps) -> float:
+    """How far two programs of the same arithmetic may differ, relative to a solution's scale,
+    after `steps` equal steps: XLA compiles each program on its own and may contract its
+    multiply-adds differently (the CPU code generator's choice), so each step may differ by
+    rounding, of order eps, and the differences add up over the steps of a stable solve."""
+    return max(int(steps), 16) * EPS
+
+
 @pytest.fixture(scope="module")
 def scene():
     return jaxrod.load_scene("appendix")
@@ -84,7 +92,7 @@ def test_the_kept_interpolant_gives_the_point_by_point_values(scene):
     phi_d, ok_d, steps_d = _fundamental(scene, save, dense_steps=512)
     assert bool(ok_p) and bool(ok_d) and int(steps_p) == int(steps_d)
     scale = np.max(np.abs(np.asarray(phi_p)), axis=(0, 2), keepdims=True)
-    assert np.max(np.abs(np.asarray(phi_d - phi_p)) / scale) < 16 * EPS  # one interpolant
+    assert np.max(np.abs(np.asarray(phi_d - phi_p)) / scale) < rounding(steps_p)
 
 
 @pytest.mark.parametrize(
@@ -107,9 +115,9 @@ def test_rows_of_the_fundamental_matrix_are_its_rows(scene, solver, dense):
     assert bool(ok) and bool(ok_r) and int(steps) == int(steps_r)
     assert part.shape == phi.shape[:-2] + (2, 4) and end.shape == phi.shape[1:]
     scale = np.max(np.abs(np.asarray(phi)), axis=(0, 2), keepdims=True)
-    assert np.max(np.abs(np.asarray(part - phi[:, :, 2:4])) / scale) < 4 * EPS
-    whole, _, _ = _fundamental(scene, jnp.asarray([L]), **kw)
-    assert np.max(np.abs(np.asarray(end - whole[0])) / scale[0]) < 4 * EPS
+    assert np.max(np.abs(np.asarray(part - phi[:, :, 2:4])) / scale) < rounding(steps)
+    whole, _, steps_w = _fundamental(scene, jnp.asarray([L]), **kw)
+    assert np.max(np.abs(np.asarray(end - whole[0])) / scale[0]) < rounding(steps_w)
 
 
 def test_rows_outside_a_failed_solve_are_nan(scene):
