@@ -77,13 +77,15 @@ from ._optimisers import (
     default_lbfgs,
     early_stop,
     linesearch_steps,
+    lm_method_init,
+    lm_method_step,
     make_objective,
     optax_init,
     optax_step,
     polish_init,
     polish_step,
 )
-from ._problem import FitConfig, FitConfigError
+from ._problem import FitConfig, FitConfigError, as_argument
 from ._target import load_target
 
 __all__ = ["BatchEntry", "expand_targets", "fit_batch", "write_summary"]
@@ -161,13 +163,9 @@ def _digest(*parts) -> str:
 
 
 def _as_arrays(problem):
-    """A problem whose `length`, `period`, `P0` are arrays (so problems stack and trace)."""
-    return dataclasses.replace(
-        problem,
-        length=jnp.asarray(problem.length, float),
-        period=jnp.asarray(problem.period, float),
-        P0=jnp.asarray(problem.P0, float),
-    )
+    """A problem whose leaves are arrays (`length`, `period`, `P0` included: problems stack and
+    trace)."""
+    return as_argument(problem)
 
 
 def _as_floats(problem):
@@ -187,7 +185,16 @@ def _stack(trees):
     return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *trees)
 
 
+#: The optimiser entry of `method="lm"`'s one phase in `_phases` (Levenberg–Marquardt on every
+#: parameter, as `fitting.fit` runs it: `LevenbergMarquardt`).
+LM = "lm"
+
+
 def _phases(config: FitConfig):
+    """(name, optimiser, steps, patience, max_rejects) of each phase, as `fitting.fit` runs them:
+    the optimiser None for the Gauss–Newton polish, `LM` for `method="lm"`."""
+    if config.method == "lm":
+        return [("lm", LM, config.lm_steps, 3, 10)]
     out = [("adam", default_adam(config.adam_lr), config.adam_steps, config.patience, 30)]
     out.append(("lbfgs", default_lbfgs(), config.lbfgs_steps, config.patience, 30))
     if config.polish_steps > 0:
@@ -218,7 +225,22 @@ class _GroupFns:
             )
         )
         for name, opt, n, patience, rejects in _phases(config):
-            if opt is None:
+            if opt is LM:
+                start = eqx.filter_jit(
+                    eqx.filter_vmap(
+                        lambda problem, params: lm_method_init(
+                            problem, params, 1e-3, config.inner_steps
+                        )
+                    )
+                )
+
+                def init(problem, params, inner, start=start):
+                    return start(problem, {**params, **inner})
+
+                def step(problem, carry, active):
+                    return lm_method_step(problem, carry, config.inner_steps)
+
+            elif opt is None:
                 start = eqx.filter_jit(
                     eqx.filter_vmap(lambda p, inner, loss: polish_init(p, inner, 1e-3, loss))
                 )
@@ -431,11 +453,6 @@ def fit_batch(
     schedule = default_schedule(devices) if schedule is None else schedule
     if schedule not in SCHEDULES:
         raise FitConfigError(f"`schedule` must be one of {SCHEDULES}, got {schedule!r}.")
-    if config.method == "lm":
-        raise FitConfigError(
-            "`method` 'lm' is not batched yet: fit each target with `fitting.fit` "
-            "(or use method='varpro' / 'joint')."
-        )
     paths = expand_targets(targets)
     out_dir = check_batch_out(out_dir, paths, scene_path)
     entries = [BatchEntry(p, s) for p, s in zip(paths, _stems(paths), strict=True)]

@@ -30,6 +30,7 @@ from ._optimisers import (
     default_lbfgs,
     early_stop,
     linesearch_steps,
+    loss_program,
 )
 from ._problem import FitConfig, Problem
 from ._target import Target, load_target
@@ -56,7 +57,9 @@ class FitResult:
         complete: False when stopped by `max_steps` (resume by calling `fit` again).
         target: the `Target`.
         config: the `FitConfig`.
-        traces: how often each jitted function was traced (compile-once evidence).
+        traces: how often each phase's compiled step was traced in this call (compile-once
+            evidence: at most 1, and 0 where an earlier call compiled it for a problem of the
+            same structure; the programs take the problem as an argument).
         value_and_grad: the compiled `(outer, inner) -> ((loss, inner*), grad)` of the optax phases.
         steppers: the phases' `Stepper`s (their compiled `step`s), in order.
     """
@@ -270,10 +273,8 @@ def fit(
     cached = _CACHE.get(cache_key)
     if cached is None:
         problem, params0, info = _initial.build_problem(target, config, base_scene)
-        steppers, shared = [], None
-        for opt in optimizers:
-            steppers.append(Stepper(problem, config.method, opt, config.inner_steps, shared))
-            shared = steppers[-1].value_and_grad  # one compiled loss+gradient for every optimiser
+        # one compiled loss+gradient for every optimiser (`Stepper`'s programs are shared)
+        steppers = [Stepper(problem, config.method, opt, config.inner_steps) for opt in optimizers]
         if config.method == "lm":
             polish = LevenbergMarquardt(problem, inner_steps=config.inner_steps)
         else:
@@ -302,6 +303,8 @@ def fit(
         steps_per_phase.append(config.polish_steps)
         patience.append(3)
         max_rejects.append(6)
+
+    traces_before = [_num_traces(st.program) for st in steppers]
 
     # ---- resumable state
     state = {"start": 0, "phase": 0, "phase_step": 0, "best": None, "since": 0, "starts": []}
@@ -481,8 +484,11 @@ def fit(
         best_params = finished[best_i]["params"]
     else:  # interrupted during the first start: report where it is
         best_params = {**carry.params, **carry.inner} if carry is not None else params0
-    best_loss = float(problem.loss(best_params))
-    traces = {f"{names[i]}.step": _num_traces(st.step) for i, st in enumerate(steppers)}
+    best_loss = float(loss_program()(_problem.as_argument(problem), best_params))
+    traces = {
+        f"{names[i]}.step": _traces_since(st.program, traces_before[i])
+        for i, st in enumerate(steppers)
+    }
     info["timings_s"] = timings
     info["best_start"] = int(np.nanargmin([s["loss"] for s in finished])) if finished else None
     return FitResult(
@@ -512,6 +518,11 @@ def _num_traces(fn) -> int | None:
         return int(eqx.debug.get_num_traces(fn))
     except Exception:  # noqa: BLE001 - only a diagnostic
         return None
+
+
+def _traces_since(fn, before) -> int | None:
+    now = _num_traces(fn)
+    return None if now is None or before is None else now - before
 
 
 __all__ = ["FitError", "FitResult", "fit", "fingerprint", "read_checkpoint", "Carry", "_problem"]

@@ -16,6 +16,7 @@ finite; a rejected step shrinks the next proposal by 4, an accepted one lets it 
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import diffrax
@@ -256,48 +257,107 @@ def early_stop(loss, best, since, *, rtol, patience, rejects, max_rejects, lines
     return best, since, stop
 
 
+# The compiled programs of single fits, shared by every problem of one structure: each takes the
+# problem as an argument (`_problem.as_argument`: its numbers are the program's inputs, not
+# constants baked into it), so a fit of another target of the same shapes compiles nothing in the
+# process, and reads the same entries of a persistent compilation cache in a new one. Keyed by
+# what is static in them (the method, the optimiser object, the inner steps, the damping).
+_PROGRAMS: dict = {}
+_PROGRAMS_MAX = 32  # a caller's new optimiser object each call would otherwise add one each time
+
+
+def _program(key, make):
+    hit = _PROGRAMS.get(key)
+    if hit is None:
+        while len(_PROGRAMS) >= _PROGRAMS_MAX:
+            _PROGRAMS.pop(next(iter(_PROGRAMS)))
+        hit = _PROGRAMS[key] = make()
+    return hit[-1]
+
+
+def _counted(fn):
+    """`eqx.filter_jit` of `fn`, its traces counted (`eqx.debug.get_num_traces`)."""
+    return eqx.filter_jit(eqx.debug.assert_max_traces(fn, max_traces=None))
+
+
+def loss_program():
+    """The compiled `(problem, params) -> loss` (`Problem.loss`)."""
+    return _program(("loss",), lambda: (eqx.filter_jit(lambda pr, params: pr.loss(params)),))
+
+
+def _value_and_grad_program(method: str, inner_steps: int):
+    def make():
+        def vg(problem, params, inner):
+            objective = make_objective(problem, method, inner_steps)
+            return jax.value_and_grad(objective, has_aux=True)(params, inner)
+
+        return (eqx.filter_jit(vg),)
+
+    return _program(("value_and_grad", method, inner_steps), make)
+
+
+def _step_program(method: str, optimizer, inner_steps: int):
+    def make():
+        opt = optax.with_extra_args_support(optimizer)
+
+        def step(problem, carry: Carry) -> Carry:
+            objective = make_objective(problem, method, inner_steps)
+            vg = jax.value_and_grad(objective, has_aux=True)
+            return optax_step(opt, objective, vg, carry)
+
+        # the optimiser is kept in the entry, so that its `id` names no other object meanwhile
+        return optimizer, (opt, _counted(step))
+
+    return _program(("step", method, id(optimizer), inner_steps), make)
+
+
 class Stepper:
     """The `init` and jitted `step` of one optimiser on one problem.
 
-    `step` is compiled once: calling it again with a carry of the same structure (any start, any
-    values) does not retrace; `eqx.debug.get_num_traces(step)` counts the traces (it is reported as
-    `FitResult.traces`, and the tests check it). It never raises: a caller's `jax.clear_caches()`
-    legitimately makes the next call trace again.
-    `value_and_grad` (jitted, shared between optimisers of the same objective) serves `init`.
+    `step` runs a compiled program shared by every problem of the same structure (`program`, which
+    takes the problem as an argument): calling it again with a carry of the same structure (any
+    start, any values, any target of the same shapes) does not retrace;
+    `eqx.debug.get_num_traces(program)` counts its traces in the process (`FitResult.traces`
+    reports those of one call, and the tests check them). It never raises: a caller's
+    `jax.clear_caches()` legitimately makes the next call trace again.
+    `value_and_grad` (compiled once for every optimiser of the same objective) serves `init`.
     """
 
-    def __init__(
-        self, problem: Problem, method: str, optimizer, inner_steps: int, value_and_grad=None
-    ):
+    def __init__(self, problem: Problem, method: str, optimizer, inner_steps: int):
+        from ._problem import as_argument
+
         if not isinstance(optimizer, optax.GradientTransformation):
             raise ValueError(
                 f"`optimizer` must be an optax.GradientTransformation, got {optimizer!r}."
             )
-        opt = optax.with_extra_args_support(optimizer)
-        objective = make_objective(problem, method, inner_steps)
-        vg_raw = jax.value_and_grad(objective, has_aux=True)
-        vg = value_and_grad if value_and_grad is not None else eqx.filter_jit(vg_raw)
+        self.objective = make_objective(problem, method, inner_steps)
+        arg = as_argument(problem)
+        vg_program = _value_and_grad_program(method, inner_steps)
+        opt, program = _step_program(method, optimizer, inner_steps)
         self.optimizer = opt
-        self.value_and_grad = vg
+        self.program = program
+
+        def value_and_grad(params, inner):
+            return vg_program(arg, params, inner)
 
         def init(params, inner):
-            return optax_init(opt, vg, params, inner)
+            return optax_init(opt, value_and_grad, params, inner)
 
-        @eqx.filter_jit
-        @eqx.debug.assert_max_traces(max_traces=None)  # counts traces (FitResult.traces)
         def step(carry: Carry) -> Carry:
-            return optax_step(opt, objective, vg_raw, carry)
+            return program(arg, carry)
 
+        self.value_and_grad = value_and_grad
         self.init = init
         self.step = step
-        self.objective = objective
 
 
+@functools.cache  # one object per rate: the fits' compiled steps are keyed by it
 def default_adam(lr: float) -> optax.GradientTransformation:
     """`clip_by_global_norm(1)` then Adam: robust first phase from a data-driven start."""
     return optax.chain(optax.clip_by_global_norm(1.0), optax.adam(lr))
 
 
+@functools.cache
 def default_lbfgs() -> optax.GradientTransformation:
     """`optax.lbfgs()` with its zoom line search (small, smooth problems)."""
     return optax.lbfgs()
@@ -361,17 +421,19 @@ class GaussNewtonPolish:
     """
 
     def __init__(self, problem: Problem, damping: float = 1e-3):
-        self.problem = problem
+        from ._problem import as_argument
 
-        loss_jit = eqx.filter_jit(problem.loss)
+        self.problem = problem
+        arg = as_argument(problem)
+        loss = loss_program()
+        program = _program(("polish",), lambda: (_counted(polish_step),))
+        self.program = program
 
         def init(params, inner):
-            return polish_init(params, inner, damping, loss_jit({**params, **inner}))
+            return polish_init(params, inner, damping, loss(arg, {**params, **inner}))
 
-        @eqx.filter_jit
-        @eqx.debug.assert_max_traces(max_traces=None)  # counts traces (FitResult.traces)
         def step(carry: LMCarry) -> LMCarry:
-            return polish_step(problem, carry)
+            return program(arg, carry)
 
         self.init = init
         self.step = step
@@ -503,19 +565,19 @@ class LevenbergMarquardt:
     (`lm_method_step`). Same `init`/`step` interface as `Stepper`, compiled once."""
 
     def __init__(self, problem: Problem, damping: float = 1e-3, inner_steps: int = 10):
-        self.problem = problem
+        from ._problem import as_argument
 
-        @eqx.filter_jit
-        def init_jit(params):
-            return lm_method_init(problem, params, damping, inner_steps)
+        self.problem = problem
+        arg = as_argument(problem)
+        init_program = _program(("lm_init",), lambda: (eqx.filter_jit(lm_method_init),))
+        program = _program(("lm",), lambda: (_counted(lm_method_step),))
+        self.program = program
 
         def init(params, inner):
-            return init_jit({**params, **inner})
+            return init_program(arg, {**params, **inner}, damping, inner_steps)
 
-        @eqx.filter_jit
-        @eqx.debug.assert_max_traces(max_traces=None)  # counts traces (FitResult.traces)
         def step(state: LMState) -> LMState:
-            return lm_method_step(problem, state, inner_steps)
+            return program(arg, state, inner_steps)
 
         self.init = init
         self.step = step

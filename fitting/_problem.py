@@ -538,6 +538,21 @@ class Problem(eqx.Module):
         )
 
 
+def as_argument(problem: Problem) -> Problem:
+    """`problem` with every leaf an array (`length`, `period`, `P0` and the base scene's numbers
+    included), to be passed to a compiled program as its argument: its numbers are then the
+    program's inputs rather than constants compiled into it, so every problem of one structure
+    (the same shapes and static fields) runs the same program. `fitting.fit_batch` stacks such
+    problems for its vmapped programs."""
+    floats = dataclasses.replace(
+        problem,
+        length=jnp.asarray(problem.length, float),
+        period=jnp.asarray(problem.period, float),
+        P0=jnp.asarray(problem.P0, float),
+    )
+    return jax.tree.map(jnp.asarray, floats)
+
+
 def family_initial(family: str, base_radius, L: float) -> tuple[Any, np.ndarray]:
     """(profile holding the unfitted fields, initial unconstrained params) for a radius family."""
     cls = FAMILIES[family]

@@ -13,7 +13,6 @@ $10^{-6}L$."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import diffrax
@@ -45,31 +44,38 @@ def jacobian(problem: P.Problem, params: dict):
     keys = [k for k in P.FIT_NAMES if k in params]
     sub = {k: params[k] for k in keys}
     x, _ = ravel_pytree(sub)
-    # length, period and P0 as arrays: one compiled Jacobian serves every target of a batch
-    traced = dataclasses.replace(
-        problem,
-        length=jnp.asarray(problem.length, float),
-        period=jnp.asarray(problem.period, float),
-        P0=jnp.asarray(problem.P0, float),
-    )
-    J = _jacobian(traced, sub)
+    # the problem as an argument: one compiled Jacobian serves every target of one structure
+    J = _jacobian(P.as_argument(problem), sub)
     names_by_key = P.parameter_names(problem)
     # ravel_pytree orders dict keys sorted
     names = [n for k in sorted(sub) for n in names_by_key[k]]
     return np.asarray(J), names, np.asarray(x), sorted(sub)
 
 
-def _stiffness_regime(problem: P.Problem, params: dict) -> dict:
-    """Sperm number Sp(s) = (omega^2 rho / B)^(1/4) (L = 1) per mode, and eta = c2^2/c0; in a
-    medium Sp = (omega^2 |rho + i xi/omega| / B)^(1/4), (omega xi/B)^(1/4) without mass."""
+@eqx.filter_jit
+def _profiles_on_a_grid(problem: P.Problem, params: dict):
+    """B, I, rho (and the medium's normal drag, or None) at 65 points of the nondimensional rod,
+    and its P: one compiled program (evaluated eagerly, each operation would be one)."""
     scene = problem.scene_nd(params)
     rod = scene.rod
     s = jnp.linspace(0.0, 1.0, 65)
-    B = np.asarray(jax.vmap(rod.bending_stiffness)(s))
-    inertia = np.asarray(jax.vmap(rod.moment_of_inertia)(s))
-    rho = np.asarray(jax.vmap(rod.density)(s))
-    P_nd = float(scene.drive.P)
-    xi = None if scene.medium is None else np.asarray(jax.vmap(scene.medium.normal)(s))
+    xi = None if scene.medium is None else jax.vmap(scene.medium.normal)(s)
+    return (
+        jax.vmap(rod.bending_stiffness)(s),
+        jax.vmap(rod.moment_of_inertia)(s),
+        jax.vmap(rod.density)(s),
+        jnp.asarray(scene.drive.P),
+        xi,
+    )
+
+
+def _stiffness_regime(problem: P.Problem, params: dict) -> dict:
+    """Sperm number Sp(s) = (omega^2 rho / B)^(1/4) (L = 1) per mode, and eta = c2^2/c0; in a
+    medium Sp = (omega^2 |rho + i xi/omega| / B)^(1/4), (omega xi/B)^(1/4) without mass."""
+    B, inertia, rho, P_nd, xi = jax.tree.map(
+        np.asarray, _profiles_on_a_grid(P.as_argument(problem), params)
+    )
+    P_nd = float(P_nd)
     out, sps = [], []
     for m in problem.modes:
         w2 = (m * P_nd) ** 2
@@ -150,7 +156,9 @@ def analyse(problem: P.Problem, params: dict) -> dict:
     """The identifiability part of report.json (see the module docstring)."""
     J, names, x, keys = jacobian(problem, params)
     n, p = J.shape
-    loss = float(problem.loss(params))
+    from ._optimisers import loss_program
+
+    loss = float(loss_program()(P.as_argument(problem), params))
     dof = max(n - p, 1)
     s_hat = math.sqrt(loss / dof)
     # per-coordinate noise estimate in units of L (weights sum to 1 over points; n = 2 * points)

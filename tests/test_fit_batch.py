@@ -148,11 +148,13 @@ def test_missing_compiled_code_is_not_recorded_as_the_targets_failure(
         assert done.exists() is recorded
 
 
-def test_both_schedules_are_each_target_alone(tmp_path):
+@pytest.mark.parametrize("method", ["varpro", "lm"])
+def test_both_schedules_are_each_target_alone(tmp_path, method):
     """Issue 28, item 4: a batch is as good as fitting each target alone (each member's loss within
-    1 % of its single fit's). Sequentially, the second target compiles no program of the
-    optimisation (the group's programs take the problem as an argument), and each report's
-    timings are its own; vmapped, the group's."""
+    1 % of its single fit's), with either method. Sequentially, the second target compiles no
+    program of the optimisation (the group's programs take the problem as an argument), and each
+    report's timings are its own; vmapped, the group's. The second single fit compiles no
+    optimisation step either (`fitting.fit`'s programs take the problem as an argument too)."""
     import jax
 
     import fitting
@@ -170,9 +172,11 @@ def test_both_schedules_are_each_target_alone(tmp_path):
         np.savez(paths[-1], **target)
     cfg = fitting.FitConfig(
         fit=("radius", "gamma", "delta"), knots=3, starts=1, adam_steps=5, lbfgs_steps=20,
-        polish_steps=5,
+        polish_steps=5, method=method, lm_steps=10,
     )  # fmt: skip
-    alone = [fitting.fit(str(p), cfg, progress=False).loss for p in paths]
+    singles = [fitting.fit(str(p), cfg, progress=False) for p in paths]
+    alone = [r.loss for r in singles]
+    assert set(singles[1].traces.values()) == {0}, singles[1].traces
     compiles, counts = [], []
     listener = "/jax/core/compile/backend_compile_duration"
     jax.monitoring.register_event_duration_secs_listener(

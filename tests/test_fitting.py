@@ -175,11 +175,14 @@ def test_synthetic_recovery_from_centerlines(centerline_fit):
     assert any("R(s) is determined" in s for s in report["identifiability"]["statements"])
 
 
-def test_jitted_steps_compile_once(centerline_fit):
+def test_jitted_steps_compile_once(centerline_fit, tmp_path):
     res = centerline_fit["res"]
     phases = {p for st in res.starts for p, _ in st["history"]}
     assert phases == {"adam", "lbfgs", "gauss-newton"}
-    assert set(res.traces.values()) == {1}, res.traces
+    # each phase's step traced at most once in the fit (none when an earlier fit in this process
+    # compiled it for a problem of the same structure: the programs take the problem as argument)
+    assert set(res.traces) == {"adam.step", "lbfgs.step", "gauss-newton.step"}, res.traces
+    assert set(res.traces.values()) <= {0, 1}, res.traces
     # more starts reuse the same compiled steps: a second fit with other step counts and starts
     # runs the very same step functions and traces nothing new (the first of the two may trace
     # once more if JAX's caches were cleared since the fixture's fit)
@@ -193,7 +196,20 @@ def test_jitted_steps_compile_once(centerline_fit):
     assert len(more.starts) == 3 and len(again.starts) == 2
     assert len(again.steppers) == len(more.steppers) == len(res.steppers)
     assert all(a.step is b.step for a, b in zip(again.steppers, more.steppers, strict=True))
-    assert again.traces == more.traces, (more.traces, again.traces)
+    assert set(again.traces.values()) == {0}, (more.traces, again.traces)
+    # and so does a fit of another target of the same shapes: the programs take the problem as
+    # an argument (its numbers are inputs, not constants compiled into the program)
+    with np.load(centerline_fit["path"]) as z:
+        other = {k: z[k] for k in z.files}
+    c = other["centerline"]
+    other["centerline"] = c + 1e-4 * np.sin(np.arange(c.size)).reshape(c.shape)
+    if "tip" in other:
+        other["tip"] = other["centerline"][:, -1].copy()
+    path = tmp_path / "other.npz"
+    np.savez(path, **other)
+    third = fitting.fit(str(path), config, progress=False)
+    assert third.loss != again.loss
+    assert set(third.traces.values()) == {0}, third.traces
 
 
 def test_loss_gradient_against_finite_differences(centerline_fit):
@@ -288,7 +304,7 @@ def test_nan_steps_are_rejected(centerline_fit):
     traced = None
     for _ in range(20):
         new = stepper.step(carry)
-        traced = eqx.debug.get_num_traces(stepper.step) if traced is None else traced
+        traced = eqx.debug.get_num_traces(stepper.program) if traced is None else traced
         history.append((int(new.rejects), float(new.loss)))
         if int(new.rejects) > 0:  # rejected: nothing applied
             assert float(new.loss) == float(carry.loss)
@@ -305,7 +321,7 @@ def test_nan_steps_are_rejected(centerline_fit):
     assert len(history) > 2  # it took several shrinks, each refused without effect
     # the steps after the first trace nothing (the first may, if JAX's caches were cleared since the
     # fit compiled it)
-    assert eqx.debug.get_num_traces(stepper.step) == traced
+    assert eqx.debug.get_num_traces(stepper.program) == traced
 
 
 def test_cli_end_to_end_and_round_trip(centerline_fit, tmp_path):
@@ -545,7 +561,7 @@ def test_lm_method_reaches_the_least_squares_optimum(tmp_path):
     assert all(len(st["history"]) < 60 for st in res.starts), [
         len(st["history"]) for st in res.starts
     ]
-    assert res.traces == {"lm.step": 1}
+    assert set(res.traces) == {"lm.step"} and res.traces["lm.step"] <= 1, res.traces
     with pytest.raises(ValueError, match="do not apply to method='lm'"):
         fitting.fit(path, config, phase_steps=(3,), progress=False)
 
