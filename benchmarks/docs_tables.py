@@ -326,30 +326,56 @@ def scale() -> str:
 
 def startup() -> str:
     recs = records("startup")
-    r = recs[-1]  # the newest run
-    rows = []
-    for key, what in (
+    rows, ratios, used = [], [], []
+    sections = (
         ("simulate", "first `jaxrod.simulate` of a new scene"),
         ("sweep16", "16-cell `run_sweep`"),
         ("loop16", "loop of 16 `jaxrod.simulate` over the same cells"),
-    ):
+        ("sweep1024", "1,024-cell `run_sweep`"),
+        ("loop1024", "loop of 1,024 `jaxrod.simulate` over the same cells"),
+        ("fit_lm", "`fitting.fit`, method lm (warm: another target)"),
+        ("fit_varpro", "`fitting.fit`, method varpro, the default (warm: another target)"),
+    )
+
+    def newest(key):  # each section from the newest run that measured it (`--kinds`)
+        return next((r for r in reversed(recs) if f"{key}_cold_wall_s" in r), None)
+
+    for key, what in sections:
+        r = newest(key)
+        if r is None:
+            continue
+        if r not in used:
+            used.append(r)
         cells = [what]
         for kind in ("cold", "warm"):
             for part in ("wall", "work"):
                 x = r[f"{key}_{kind}_{part}_s"]
                 cells.append(f"{num(x['median'])} ({num(x['min'])}-{num(x['max'])})")
+        rms = [r.get(f"{key}_{kind}_rms_over_L") for kind in ("cold", "warm")]
+        cells.append("; ".join(f"{100 * q['median']:.4f} %" for q in rms) if all(rms) else "-")
+        cells.append(f"{r['runs']}, run {used.index(r) + 1}")
         rows.append(cells)
-    ratios = []
-    for kind in ("cold", "warm"):
-        loop, sweep = r[f"loop16_{kind}_work_s"]["median"], r[f"sweep16_{kind}_work_s"]["median"]
-        ratios.append(f"{kind}: the loop's work / the sweep's = {num(loop / sweep)}")
-    head = (
-        f"*`python -m benchmarks.startup`; {r['runs']} runs each, median (min-max) in seconds; "
-        f"run: {r.get('time', '-')}; machine: {r.get('machine', '-')}; scene: `{r['scene']}`; "
-        f"sweep: `{r['sweep']}`; source: `benchmarks/results/startup.jsonl` ({len(recs)} "
-        "records).*"
+    for n in ("16", "1024"):
+        r = newest(f"sweep{n}")
+        if r is None or f"loop{n}_cold_work_s" not in r:
+            continue
+        for kind in ("cold", "warm"):
+            loop = r[f"loop{n}_{kind}_work_s"]["median"]
+            sweep = r[f"sweep{n}_{kind}_work_s"]["median"]
+            ratios.append(f"{n} cells, {kind}: the loop's work / the sweep's = {num(loop / sweep)}")
+    runs = "; ".join(
+        f"run {i + 1}: {r.get('time', '-')}, {r.get('machine', '-')}" for i, r in enumerate(used)
     )
-    header = ["what", "cold process", "cold work", "warm process", "warm work"]
+    first = used[0]
+    target = next((r["target"] for r in used if "target" in r), None)
+    head = (
+        f"*`python -m benchmarks.startup`; median (min-max) in seconds over the runs; {runs}; "
+        f"scene: `{first['scene']}`; sweep: `{first['sweep']}`"
+        + (f"; fit target: {target}" if target else "")
+        + f"; source: `benchmarks/results/startup.jsonl` ({len(recs)} records).*"
+    )
+    header = ["what", "cold process", "cold work", "warm process", "warm work",
+              "RMS / L (cold; warm)", "runs"]  # fmt: skip
     return "\n".join([head, "", table(header, rows), "", "; ".join(ratios) + "."])
 
 

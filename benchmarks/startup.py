@@ -13,6 +13,13 @@ the seconds of its work (after imports), and the process's wall time is timed fr
 - `sweep16`: `jaxrod.sweep.run_sweep` of 16 cells of that scene (4 x 4 over E and P, a Zarr store
   written) against `loop16`, the plain Python loop a user would write: `jaxrod.simulate` of each
   cell's scene (`SceneSpec.replace_keys`), the same 16 cells.
+- `sweep1024`, `loop1024`: the same at 32 x 32 cells over the same ranges (blocks of 256).
+- `fit_lm`, `fit_varpro`: `fitting.fit` with `method="lm"` / the default `"varpro"` of a
+  synthetic target this benchmark writes (`TARGET_*`: 40 points x 50 frames, a 5-knot radius,
+  noise 1e-4 L), the fit's other defaults; the RMS error over L is reported beside the time. The
+  warm run fits a second target of the same shapes (a user's next fit) from the cold run's cache.
+
+`--kinds` picks the sections (comma-separated; default all).
 
 Results: `benchmarks/results/startup.jsonl` (every run appended) and `startup.md` (the newest run:
 median and range over the runs). Timings on a shared machine are indicative; the cold/warm and
@@ -37,6 +44,9 @@ RADIUS = "0.45*exp(-0.6*s) + 0.05*sin(4*s)"
 POINTS, FRAMES = 120, 64
 E_AXIS = "rod.youngs_modulus=log:4e3:3.6e4:4"  # the appendix's E = 1.2e4, a factor 3 either way
 P_AXIS = "drive.P=lin:0.8:1.2:4"
+# the 1,024-cell sweep (issue 28, item 2): the same ranges at 32 values each
+E_AXIS_1024 = E_AXIS.replace(":4", ":32")
+P_AXIS_1024 = P_AXIS.replace(":4", ":32")
 
 _PRELUDE = r"""
 import sys, time
@@ -72,6 +82,29 @@ for E in parse_axis("%(e_axis)s").values:
 """,
 }
 
+# A fit of a target that is not in the repository (issue 28, item 3): a tapered rod of the fit's
+# default kind (length 2, period 1.5) with a 5-knot log-spline radius 0.56 -> 0.21 and 1.6 times
+# the default rod's E, traced at 40 points x 50 frames with noise 1e-4 L per coordinate; the
+# fit's defaults (5 knots, two starts) but for `method`. Written by the parent process (`_target`).
+TARGET_LOG_RADIUS = (-0.58, -0.76, -0.98, -1.22, -1.56)
+# the warm run fits another target of the same shapes (a user's next fit): R 0.5 -> 0.25
+TARGET2_LOG_RADIUS = (-0.69, -0.85, -1.0, -1.2, -1.39)
+TARGET_POINTS, TARGET_FRAMES, TARGET_NOISE = 40, 50, 1e-4
+_FIT = r"""
+import fitting
+res = fitting.fit(sys.argv[2], fitting.FitConfig(method="%(method)s"), progress=False)
+print("RMS_OVER_L", res.rms / res.target.length, "LOSS", res.loss)
+"""
+_WORK["fit_lm"] = _FIT.replace("%(method)s", "lm")
+_WORK["fit_varpro"] = _FIT.replace("%(method)s", "varpro")
+
+_WORK["sweep1024"] = (
+    _WORK["sweep16"].replace("%(e_axis)s", E_AXIS_1024).replace("%(p_axis)s", P_AXIS_1024)
+).replace("chunk=16", "chunk=256")
+_WORK["loop1024"] = (
+    _WORK["loop16"].replace("%(e_axis)s", E_AXIS_1024).replace("%(p_axis)s", P_AXIS_1024)
+)
+
 _EPILOGUE = r"""
 print("WORK", time.perf_counter() - t1, "SETUP", t1 - t0)
 """
@@ -88,13 +121,35 @@ def _script(kind: str) -> str:
     return (_PRELUDE + _WORK[kind] + _EPILOGUE) % values
 
 
-def _run(kind: str, cache: str, tmp: str) -> dict:
+def _target(tmp: str, name: str = "target.npz", log_radius=TARGET_LOG_RADIUS, seed=11) -> str:
+    """Write a fit's target (`TARGET_*`) to `tmp` and return its path."""
+    import jax
+    import numpy as np
+
+    import jaxrod
+    from fitting._synthetic import DEMO_LENGTH, DEMO_PERIOD, demo_scene, synthetic_target
+
+    jax.config.update("jax_enable_x64", True)  # the benchmark is an application
+    L = DEMO_LENGTH
+    base = demo_scene()
+    radius = jaxrod.LogSpline(np.asarray(log_radius), L)
+    rod = jaxrod.Rod(L, radius, 1.0, 1.6 * float(base.rod.youngs_modulus))
+    scene = jaxrod.Scene(rod, base.drive)
+    s = np.linspace(0.0, L, TARGET_POINTS)
+    t = np.linspace(0.0, DEMO_PERIOD, TARGET_FRAMES, endpoint=False)
+    data = synthetic_target(scene, s, t, noise=TARGET_NOISE * L, seed=seed, period=DEMO_PERIOD)
+    path = os.path.join(tmp, name)
+    np.savez(path, **data)
+    return path
+
+
+def _run(kind: str, cache: str, tmp: str, target: str = "target.npz") -> dict:
     """One fresh process: its wall time and the seconds of its work."""
     out = os.path.join(tmp, f"{kind}-{time.monotonic_ns()}.zarr")
     env = {**os.environ, "JAXROD_CACHE_DIR": cache}
     t0 = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, "-c", _script(kind), out],
+        [sys.executable, "-c", _script(kind), out, os.path.join(tmp, target)],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -106,7 +161,11 @@ def _run(kind: str, cache: str, tmp: str) -> dict:
         raise RuntimeError(f"{kind}: {proc.stderr[-3000:]}")
     words = proc.stdout.split()
     i = words.index("WORK")
-    return {"wall_s": wall, "work_s": float(words[i + 1]), "setup_s": float(words[i + 3])}
+    rec = {"wall_s": wall, "work_s": float(words[i + 1]), "setup_s": float(words[i + 3])}
+    if "RMS_OVER_L" in words:
+        j = words.index("RMS_OVER_L")
+        rec["rms_over_L"], rec["loss"] = float(words[j + 1]), float(words[j + 3])
+    return rec
 
 
 def _summary(values):
@@ -122,16 +181,29 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=3, help="cold+warm pairs per kind (default 3)")
     ap.add_argument("--quick", action="store_true", help="one run of `simulate` only")
+    ap.add_argument(
+        "--kinds",
+        default="simulate,sweep16,loop16,fit_lm,fit_varpro",
+        help=f"comma-separated, of {', '.join(_WORK)} (default: all)",
+    )
     args = ap.parse_args(argv)
-    kinds = ("simulate",) if args.quick else ("simulate", "sweep16", "loop16")
+    kinds = ("simulate",) if args.quick else tuple(k for k in args.kinds.split(",") if k)
+    unknown = [k for k in kinds if k not in _WORK]
+    if unknown:
+        ap.error(f"unknown --kinds {unknown}; choose from {', '.join(_WORK)}")
     runs = 1 if args.quick else args.runs
     raw = {k: {"cold": [], "warm": []} for k in kinds}
     with tempfile.TemporaryDirectory() as tmp:
+        if any(k.startswith("fit") for k in kinds):
+            _target(tmp)
+            _target(tmp, "target2.npz", TARGET2_LOG_RADIUS, seed=12)
         for r in range(runs):
             for kind in kinds:  # interleaved, so that the machine's load falls on all alike
                 cache = os.path.join(tmp, f"cache-{kind}-{r}")
                 for phase in ("cold", "warm"):
-                    rec = _run(kind, cache, tmp)
+                    # a warm fit is the next target's (the same shapes, other numbers)
+                    target = "target2.npz" if phase == "warm" else "target.npz"
+                    rec = _run(kind, cache, tmp, target)
                     raw[kind][phase].append(rec)
                     print(kind, phase, json.dumps(rec), flush=True)
     load = os.getloadavg()[0]
@@ -140,14 +212,20 @@ def main(argv=None) -> int:
         "what": "startup",
         "scene": f"appendix, radius {RADIUS}, {POINTS} points x {FRAMES} frames",
         "sweep": f"{E_AXIS}, {P_AXIS}",
+        "target": (
+            f"demo rod, log R at 5 knots {TARGET_LOG_RADIUS}, 1.6 E, {TARGET_POINTS} points x "
+            f"{TARGET_FRAMES} frames, noise {TARGET_NOISE} L"
+        ),
+        "kinds": list(kinds),
         "runs": runs,
         "machine": machine,
         "time": time.ctime(),
     }
     for kind in kinds:
         for phase in ("cold", "warm"):
-            for field in ("wall_s", "work_s"):
-                row[f"{kind}_{phase}_{field}"] = _summary([x[field] for x in raw[kind][phase]])
+            for field in ("wall_s", "work_s", "rms_over_L"):
+                if all(field in x for x in raw[kind][phase]):
+                    row[f"{kind}_{phase}_{field}"] = _summary([x[field] for x in raw[kind][phase]])
     RESULTS.mkdir(exist_ok=True)
     name = "startup_quick" if args.quick else "startup"
     with open(RESULTS / f"{name}.jsonl", "a") as fh:
@@ -172,19 +250,40 @@ def main(argv=None) -> int:
         "simulate": "first `jaxrod.simulate`",
         "sweep16": "16-cell `run_sweep`",
         "loop16": "loop of 16 `jaxrod.simulate`",
+        "sweep1024": "1,024-cell `run_sweep`",
+        "loop1024": "loop of 1,024 `jaxrod.simulate`",
+        "fit_lm": "`fitting.fit`, method lm",
+        "fit_varpro": "`fitting.fit`, method varpro (the default)",
     }
     for kind in kinds:
         lines.append(
             f"| {labels[kind]} | {cell(kind, 'cold', 'wall_s')} | {cell(kind, 'cold', 'work_s')} "
             f"| {cell(kind, 'warm', 'wall_s')} | {cell(kind, 'warm', 'work_s')} |"
         )
-    if "sweep16" in kinds:
+    fits = [k for k in kinds if k.startswith("fit")]
+    if fits:
+        lines += ["", f"Fit target: {row['target']} (written by the benchmark, not a file here)."]
+        lines.append(
+            f"Warm fits fit another target of the same shapes (log R at the knots "
+            f"{TARGET2_LOG_RADIUS}, other noise) with the cache the cold fit filled. Noise floor: "
+            f"sqrt(2) x {TARGET_NOISE:g} L = {100 * 2**0.5 * TARGET_NOISE:.4f} % of L."
+        )
+        for kind in fits:
+            for phase in ("cold", "warm"):
+                q = row[f"{kind}_{phase}_rms_over_L"]
+                lines.append(
+                    f"- {labels[kind]}, {phase}: RMS / L {100 * q['median']:.4f} % "
+                    f"({100 * q['min']:.4f}-{100 * q['max']:.4f} %)"
+                )
+    for n in ("16", "1024"):
+        if f"sweep{n}" not in kinds or f"loop{n}" not in kinds:
+            continue
         for phase in ("cold", "warm"):
-            sw = row[f"sweep16_{phase}_work_s"]["median"]
-            lo = row[f"loop16_{phase}_work_s"]["median"]
+            sw = row[f"sweep{n}_{phase}_work_s"]["median"]
+            lo = row[f"loop{n}_{phase}_work_s"]["median"]
             lines.append("")
             lines.append(
-                f"{phase}: the sweep's work {sw:.1f} s vs the loop's {lo:.1f} s: "
+                f"{phase}, {n} cells: the sweep's work {sw:.1f} s vs the loop's {lo:.1f} s: "
                 f"{lo / sw:.2f}x (loop / sweep; > 1: the sweep is faster)."
             )
     with open(RESULTS / f"{name}.md", "w") as fh:
