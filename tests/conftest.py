@@ -42,6 +42,10 @@ _CACHE = os.environ.get("JAXROD_TEST_CACHE", "on").strip()
 if _CACHE not in ("on", "off"):
     raise ValueError(f"`JAXROD_TEST_CACHE` must be 'on' or 'off', got {_CACHE!r}.")
 _OWN_CACHE = False
+try:  # without the lock (the test extras not installed) the cache stays off
+    import filelock  # noqa: F401
+except ImportError:
+    _CACHE = "off"
 if _CACHE == "on":
     if _CACHE_ENV not in os.environ:  # the controller (or a run without workers)
         import tempfile
