@@ -162,12 +162,6 @@ def _digest(*parts) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
 
 
-def _as_arrays(problem):
-    """A problem whose leaves are arrays (`length`, `period`, `P0` included: problems stack and
-    trace)."""
-    return as_argument(problem)
-
-
 def _as_floats(problem):
     return dataclasses.replace(
         problem, length=float(problem.length), period=float(problem.period), P0=float(problem.P0)
@@ -175,7 +169,7 @@ def _as_floats(problem):
 
 
 def _group_key(problem, params0) -> str:
-    p = _as_arrays(dataclasses.replace(problem, quad_panels=0))
+    p = as_argument(dataclasses.replace(problem, quad_panels=0))
     shapes = [(np.shape(x), np.asarray(x).dtype.str) for x in jax.tree_util.tree_leaves(p)]
     pshapes = {k: np.shape(v) for k, v in params0.items()}
     return _digest(str(jax.tree_util.tree_structure(p)), shapes, pshapes)
@@ -308,7 +302,7 @@ def _run_group(members, config, checkpoint, fns, progress, max_steps):
     """Optimise the stacked members of one group; returns (params list, losses, histories, info).
 
     `members`: list of (problem, params) (one per start of each target)."""
-    problems = fns.put(_stack([_as_arrays(p) for p, _ in members]))
+    problems = fns.put(_stack([as_argument(p) for p, _ in members]))
     current = _stack([p for _, p in members])
     n = len(members)
     state = {"phase": 0, "step": 0, "histories": [[] for _ in range(n)], "failed": [""] * n}

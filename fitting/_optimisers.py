@@ -330,7 +330,6 @@ class Stepper:
             raise ValueError(
                 f"`optimizer` must be an optax.GradientTransformation, got {optimizer!r}."
             )
-        self.objective = make_objective(problem, method, inner_steps)
         arg = as_argument(problem)
         vg_program = _value_and_grad_program(method, inner_steps)
         opt, program = _step_program(method, optimizer, inner_steps)
