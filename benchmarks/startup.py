@@ -14,6 +14,8 @@ the seconds of its work (after imports), and the process's wall time is timed fr
   written) against `loop16`, the plain Python loop a user would write: `jaxrod.simulate` of each
   cell's scene (`SceneSpec.replace_keys`), the same 16 cells.
 - `sweep1024`, `loop1024`: the same at 32 x 32 cells over the same ranges (blocks of 256).
+- `sweep1024_family`, `loop1024_family`: 32 x 32 cells of the scene with a family radius
+  (`FAMILY_RADIUS`, an exponential table) over its rate and P: a swept profile parameter.
 - `fit_lm`, `fit_varpro`: `fitting.fit` with `method="lm"` / the default `"varpro"` of a
   synthetic target this benchmark writes (`TARGET_*`: 40 points x 50 frames, a 5-knot radius,
   noise 1e-4 L), the fit's other defaults; the RMS error over L is reported beside the time. The
@@ -47,6 +49,9 @@ P_AXIS = "drive.P=lin:0.8:1.2:4"
 # the 1,024-cell sweep (issue 28, item 2): the same ranges at 32 values each
 E_AXIS_1024 = E_AXIS.replace(":4", ":32")
 P_AXIS_1024 = P_AXIS.replace(":4", ":32")
+# the family-profile sweep (issue 28, item 2: "with expression profiles and with family profiles")
+FAMILY_RADIUS = '{family="exponential", scale=0.42, rate=0.6, offset=0.05}'
+RATE_AXIS_1024 = "rod.radius.rate=lin:0.2:1.0:32"
 
 _PRELUDE = r"""
 import sys, time
@@ -103,6 +108,14 @@ _WORK["sweep1024"] = (
 ).replace("chunk=16", "chunk=256")
 _WORK["loop1024"] = (
     _WORK["loop16"].replace("%(e_axis)s", E_AXIS_1024).replace("%(p_axis)s", P_AXIS_1024)
+)
+
+_FAMILY = f"spec = spec.replace_keys(['rod.radius={FAMILY_RADIUS}'])\n"
+_WORK["sweep1024_family"] = _FAMILY + _WORK["sweep1024"].replace(E_AXIS_1024, RATE_AXIS_1024)
+_WORK["loop1024_family"] = _FAMILY + (
+    _WORK["loop1024"]
+    .replace(E_AXIS_1024, RATE_AXIS_1024)
+    .replace('f"rod.youngs_modulus={float(E)!r}"', 'f"rod.radius.rate={float(E)!r}"')
 )
 
 _EPILOGUE = r"""
@@ -212,6 +225,7 @@ def main(argv=None) -> int:
         "what": "startup",
         "scene": f"appendix, radius {RADIUS}, {POINTS} points x {FRAMES} frames",
         "sweep": f"{E_AXIS}, {P_AXIS}",
+        "family_sweep": f"radius {FAMILY_RADIUS}: {RATE_AXIS_1024}, {P_AXIS_1024}",
         "target": (
             f"demo rod, log R at 5 knots {TARGET_LOG_RADIUS}, 1.6 E, {TARGET_POINTS} points x "
             f"{TARGET_FRAMES} frames, noise {TARGET_NOISE} L"
@@ -252,6 +266,8 @@ def main(argv=None) -> int:
         "loop16": "loop of 16 `jaxrod.simulate`",
         "sweep1024": "1,024-cell `run_sweep`",
         "loop1024": "loop of 1,024 `jaxrod.simulate`",
+        "sweep1024_family": "1,024-cell `run_sweep`, family radius",
+        "loop1024_family": "loop of 1,024 `jaxrod.simulate`, family radius",
         "fit_lm": "`fitting.fit`, method lm",
         "fit_varpro": "`fitting.fit`, method varpro (the default)",
     }
@@ -275,7 +291,9 @@ def main(argv=None) -> int:
                     f"- {labels[kind]}, {phase}: RMS / L {100 * q['median']:.4f} % "
                     f"({100 * q['min']:.4f}-{100 * q['max']:.4f} %)"
                 )
-    for n in ("16", "1024"):
+    if "sweep1024_family" in kinds:
+        lines += ["", f"Family sweep: {row['family_sweep']}."]
+    for n in ("16", "1024", "1024_family"):
         if f"sweep{n}" not in kinds or f"loop{n}" not in kinds:
             continue
         for phase in ("cold", "warm"):

@@ -77,7 +77,7 @@ from ._optimisers import (
     default_lbfgs,
     early_stop,
     linesearch_steps,
-    lm_method_init,
+    lm_method_start,
     lm_method_step,
     make_objective,
     optax_init,
@@ -222,14 +222,16 @@ class _GroupFns:
             if opt is LM:
                 start = eqx.filter_jit(
                     eqx.filter_vmap(
-                        lambda problem, params: lm_method_init(
-                            problem, params, 1e-3, config.inner_steps
-                        )
+                        lambda problem, params: lm_method_start(problem, params, 1e-3, jnp)
                     )
                 )
 
-                def init(problem, params, inner, start=start):
-                    return start(problem, {**params, **inner})
+                def init(problem, params, inner, start=start, phase=len(self.phases)):
+                    # the phase's own step from fresh states (`lm_method_start`): no program
+                    # of its own, as in `fitting.fit`
+                    carry = start(problem, {**params, **inner})
+                    active = jnp.ones(carry.fresh.shape, bool)
+                    return self.phases[phase][2](problem, carry, active)
 
                 def step(problem, carry, active):
                     return lm_method_step(problem, carry, config.inner_steps)

@@ -458,7 +458,8 @@ def fit(
                 break
             state["starts"].append(
                 {
-                    "loss": float(problem.loss(current)),
+                    # (the compiled final loss: no eager simulation, no program of its own)
+                    "loss": float(loss_program()(_problem.as_argument(problem), current)),
                     "history": history_current,
                     "params": current,
                 }

@@ -82,22 +82,40 @@ def parameter_rows(fitted: dict) -> list[tuple[str, str, str, str]]:
     return rows
 
 
-def _fitted_run(res: FitResult, spec):
-    """The fitted scene simulated at the target's frames, VIEWER_POINTS points (data units; the
-    fitted base angle is the scene's `[solve] base_angle`)."""
-    scene = spec.build()
+def fitted_run(res: FitResult, scene) -> dict:
+    """fit.toml's scene (`scene`, data units; the fitted base angle is its `[solve] base_angle`)
+    simulated once at the target's frames: at the target's points and VIEWER_POINTS points along
+    the rod together (one program, not two). Returns the `jaxrod.Result` (`sim`) and, at the
+    viewer's points `s`, `r`, `theta` and `kappa`; with a centre-line target, `r_target` at its
+    points (what `jaxrod simulate fit.toml` computes there: the report's round trip)."""
     L = res.problem.length
-    s = np.linspace(0.0, L, VIEWER_POINTS)
+    tgt = res.target
+    s_view = np.linspace(0.0, L, VIEWER_POINTS)
+    if tgt.s is not None:
+        s_all, where = np.unique(np.concatenate([np.asarray(tgt.s), s_view]), return_inverse=True)
+        i_target, i_view = where[: tgt.s.shape[0]], where[tgt.s.shape[0] :]
+    else:
+        s_all, i_target, i_view = s_view, None, np.arange(VIEWER_POINTS)
     sim = jaxrod.simulate(
-        scene, s=s, t=res.target.t, outputs=("r", "theta", "kappa", "tip"), throw=False
+        scene, s=s_all, t=tgt.t, outputs=("r", "theta", "kappa", "tip"), throw=False
     )
-    r, theta = np.asarray(sim.r), np.asarray(sim.theta)
-    return scene, sim, s, r, theta, np.asarray(sim.kappa)
+    r = np.asarray(sim.r)
+    return {
+        "sim": sim,
+        "s": s_view,
+        "r": r[:, i_view],
+        "theta": np.asarray(sim.theta)[:, i_view],
+        "kappa": np.asarray(sim.kappa)[:, i_view],
+        "r_target": None if i_target is None else r[:, i_target],
+        "tip": np.asarray(sim.tip),
+    }
 
 
-def report_html(res: FitResult, analysis: dict, report: dict, spec, truth_radius=None) -> str:
+def report_html(
+    res: FitResult, analysis: dict, report: dict, spec, truth_radius=None, run=None
+) -> str:
     """The page (a string). `report` is report.json's content, `spec` the `SceneSpec` of
-    fit.toml."""
+    fit.toml, `run` its `fitted_run` (made here if not given)."""
     tgt, problem = res.target, res.problem
     L = problem.length
     name = os.path.basename(tgt.path) if tgt.path else "target"
@@ -115,7 +133,9 @@ def report_html(res: FitResult, analysis: dict, report: dict, spec, truth_radius
             "amplitude": problem.amplitude,
         }
     )
-    scene, sim, s, r, theta, kappa = _fitted_run(res, spec)
+    scene = spec.build()
+    run = fitted_run(res, scene) if run is None else run
+    sim, s, r, theta, kappa = (run[k] for k in ("sim", "s", "r", "theta", "kappa"))
     validity = sim.validity.as_dict()
     status = validity_status(validity)
     page.banner(status, validity.get("problems", ()), label="fitted scene (fit.toml)")

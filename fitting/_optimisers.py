@@ -23,6 +23,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 from jax.flatten_util import ravel_pytree
 
@@ -441,7 +442,8 @@ class GaussNewtonPolish:
 class LMState(eqx.Module):
     """State of `LevenbergMarquardt` between steps: the point, its residuals and Jacobian (kept
     across rejected steps, which then cost one residual evaluation), the damping `lam` and its
-    growth factor `nu`."""
+    growth factor `nu`. `fresh`: a start (`lm_method_start`) whose residuals and Jacobian are not
+    yet formed; the next step forms them there instead of stepping."""
 
     params: dict
     inner: dict
@@ -453,6 +455,7 @@ class LMState(eqx.Module):
     rejects: jax.Array
     total_rejects: jax.Array
     steps: jax.Array
+    fresh: jax.Array
 
 
 def _residuals_and_jacobian(problem: Problem, unravel, x):
@@ -465,28 +468,38 @@ def _residuals_and_jacobian(problem: Problem, unravel, x):
     return r, J
 
 
-def lm_method_init(
-    problem: Problem, params: dict, damping: float = 1e-3, inner_steps: int = 10
-) -> LMState:
-    """The state of `method="lm"` at `params` (every fitted parameter; gamma/delta re-solved)."""
-    x, unravel = ravel_pytree(params)
-    x = _project(problem, unravel, x, inner_steps)
-    params = unravel(x)
-    r, J = _residuals_and_jacobian(problem, unravel, x)
-    zero = jnp.asarray(0, jnp.int32)
-    state = LMState(
-        params=params,
+def lm_method_start(problem: Problem, params: dict, damping: float = 1e-3, xp=np) -> LMState:
+    """A fresh `LMState` at `params` (every fitted parameter), its residuals and Jacobian zero
+    placeholders: no model evaluation. The first `lm_method_step` re-solves its gamma/delta and
+    forms them (`lm_method_init`), so a fit's start runs the step's program rather than a
+    program of its own (one compilation fewer; issue 28). With `xp=np` (a single fit's host
+    call) nothing is compiled here; `xp=jnp` under `vmap` (a batch's)."""
+    leaves = jax.tree.leaves(params)
+    dtype = jnp.result_type(*leaves)
+    n_x = sum(int(np.size(v)) for v in leaves)
+    n_r = int(np.prod(np.shape(problem.data)))
+    zero = xp.asarray(0, np.int32)
+    return LMState(
+        params={k: xp.asarray(v, dtype) for k, v in params.items()},
         inner={},
-        r=r,
-        J=J,
-        lam=jnp.asarray(damping, x.dtype),
-        nu=jnp.asarray(2.0, x.dtype),
-        loss=jnp.sum(r**2),
+        r=xp.zeros(n_r, dtype),
+        J=xp.zeros((n_r, n_x), dtype),
+        lam=xp.asarray(damping, dtype),
+        nu=xp.asarray(2.0, dtype),
+        loss=xp.asarray(np.inf, dtype),
         rejects=zero,
         total_rejects=zero,
         steps=zero,
+        fresh=xp.asarray(True),
     )
-    return _strong(state)
+
+
+def lm_method_init(
+    problem: Problem, params: dict, damping: float = 1e-3, inner_steps: int = 10
+) -> LMState:
+    """The state of `method="lm"` at `params` (every fitted parameter; gamma/delta re-solved):
+    `lm_method_step` from `lm_method_start`."""
+    return lm_method_step(problem, lm_method_start(problem, params, damping), inner_steps)
 
 
 def _project(problem: Problem, unravel, x, inner_steps: int):
@@ -509,7 +522,9 @@ def lm_method_step(problem: Problem, state: LMState, inner_steps: int = 10) -> L
     compares the actual decrease of $F = \|r\|^2$ with the linear model's. $\varrho > 10^{-3}$
     (and finite): accept, $\lambda \leftarrow \lambda\max(1/3, 1 - (2\varrho - 1)^3)$, $\nu = 2$;
     otherwise reject, $\lambda \leftarrow \lambda\nu$, $\nu \leftarrow 2\nu$. The Jacobian
-    (forward mode) is formed only at an accepted point.
+    (forward mode) is formed only at an accepted point. From a `fresh` state (`lm_method_start`)
+    the step is zero and always accepted: it forms the residuals and Jacobian at the start, with
+    gamma/delta re-solved, and counts no step.
 
     Each candidate's gamma/delta are re-solved for its other parameters (at most `inner_steps`
     Levenberg–Marquardt steps in them alone, warm from the candidate's), as the variable
@@ -525,13 +540,14 @@ def lm_method_step(problem: Problem, state: LMState, inner_steps: int = 10) -> L
     g = J.T @ r
     d = jnp.diag(JTJ)
     reg = state.lam * (d + 1e-9 * jnp.max(d) + 1e-300)
-    h = -jnp.linalg.solve(JTJ + jnp.diag(reg), g)
+    h = jnp.where(state.fresh, 0.0, -jnp.linalg.solve(JTJ + jnp.diag(reg), g))
     predicted = -(2.0 * g @ h + h @ (JTJ @ h))  # L(0) - L(h) of the linear model of F = |r|^2
     x_new = _project(problem, unravel, x + h, inner_steps)
     r_new = problem.residuals(unravel(x_new))
     f_new = jnp.sum(r_new**2)
     rho = (state.loss - f_new) / predicted
     ok = jnp.isfinite(f_new) & jnp.all(jnp.isfinite(x_new)) & (rho > 1e-3) & (predicted > 0)
+    ok = ok | state.fresh  # (a non-finite start is the caller's to report, from its loss)
 
     def accepted(_):
         r2, J2 = _residuals_and_jacobian(problem, unravel, x_new)
@@ -542,7 +558,7 @@ def lm_method_step(problem: Problem, state: LMState, inner_steps: int = 10) -> L
 
     x_out, r_out, J_out = jax.lax.cond(ok, accepted, rejected, None)
     factor = jnp.maximum(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-    lam = jnp.where(ok, state.lam * factor, state.lam * state.nu)
+    lam = jnp.where(state.fresh, state.lam, jnp.where(ok, state.lam * factor, state.lam * state.nu))
     nu = jnp.where(ok, 2.0, 2.0 * state.nu)
     new = LMState(
         params=unravel(x_out),
@@ -554,7 +570,8 @@ def lm_method_step(problem: Problem, state: LMState, inner_steps: int = 10) -> L
         loss=jnp.where(ok, jnp.sum(r_out**2), state.loss),
         rejects=jnp.where(ok, 0, state.rejects + 1),
         total_rejects=state.total_rejects + jnp.where(ok, 0, 1),
-        steps=state.steps + 1,
+        steps=state.steps + jnp.where(state.fresh, 0, 1),
+        fresh=jnp.zeros_like(state.fresh),
     )
     return _strong(new)
 
@@ -568,12 +585,11 @@ class LevenbergMarquardt:
 
         self.problem = problem
         arg = as_argument(problem)
-        init_program = _program(("lm_init",), lambda: (eqx.filter_jit(lm_method_init),))
         program = _program(("lm",), lambda: (_counted(lm_method_step),))
         self.program = program
 
-        def init(params, inner):
-            return init_program(arg, {**params, **inner}, damping, inner_steps)
+        def init(params, inner):  # the step's program from a fresh state: no program of its own
+            return program(arg, lm_method_start(problem, {**params, **inner}, damping), inner_steps)
 
         def step(state: LMState) -> LMState:
             return program(arg, state, inner_steps)

@@ -541,13 +541,16 @@ def write_outputs(
     # round trip: what `jaxrod simulate fit.toml` computes, against the fitted model
     from jaxrod.io import scene_from_dict
 
+    from ._html_report import fitted_run
+
     spec = scene_from_dict(_loads(toml_text), "fit.toml")
     scene = spec.build()
     tgt = res.target
-    sim = jaxrod.simulate(scene, s=tgt.s if tgt.s is not None else None, t=tgt.t, throw=False)
+    run = fitted_run(res, scene)  # (the round trip's and the viewer's points: one simulation)
+    sim = run["sim"]
     preds = predictions(res)
     model = preds["centerline"] if tgt.s is not None else preds["tip"]
-    got = np.asarray(sim.r) if tgt.s is not None else np.asarray(sim.tip)
+    got = run["r_target"] if tgt.s is not None else run["tip"]
     round_trip = float(np.max(np.abs(got - model)))
     extra = {
         "fit_toml": {
@@ -576,7 +579,7 @@ def write_outputs(
     if html:
         from ._html_report import report_html
 
-        page = report_html(res, analysis, report, spec, truth_radius)
+        page = report_html(res, analysis, report, spec, truth_radius, run)
         atomic_write_text(os.path.join(out_dir, "report.html"), page)
     if pictures:
         from ._plots import plots
