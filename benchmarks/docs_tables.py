@@ -333,8 +333,11 @@ def startup() -> str:
         ("loop16", "loop of 16 `jaxrod.simulate` over the same cells"),
         ("sweep1024", "1,024-cell `run_sweep`"),
         ("loop1024", "loop of 1,024 `jaxrod.simulate` over the same cells"),
-        ("fit_lm", "`fitting.fit`, method lm (warm: another target)"),
-        ("fit_varpro", "`fitting.fit`, method varpro, the default (warm: another target)"),
+        ("sweep1024_family", "1,024-cell `run_sweep`, a family radius (its rate swept)"),
+        ("loop1024_family", "loop of 1,024 `jaxrod.simulate` over the same cells"),
+        ("fit_lm", "`fitting.fit`, method lm, the default (warm: another target)"),
+        ("fit_varpro", "`fitting.fit`, method varpro (warm: another target)"),
+        ("cli_fit_lm", "`jaxrod fit` (fit + report), method lm (warm: another target)"),
     )
 
     def newest(key):  # each section from the newest run that measured it (`--kinds`)
@@ -355,22 +358,25 @@ def startup() -> str:
         cells.append("; ".join(f"{100 * q['median']:.4f} %" for q in rms) if all(rms) else "-")
         cells.append(f"{r['runs']}, run {used.index(r) + 1}")
         rows.append(cells)
-    for n in ("16", "1024"):
+    for n in ("16", "1024", "1024_family"):
         r = newest(f"sweep{n}")
         if r is None or f"loop{n}_cold_work_s" not in r:
             continue
         for kind in ("cold", "warm"):
             loop = r[f"loop{n}_{kind}_work_s"]["median"]
             sweep = r[f"sweep{n}_{kind}_work_s"]["median"]
-            ratios.append(f"{n} cells, {kind}: the loop's work / the sweep's = {num(loop / sweep)}")
+            cells = n.replace("_family", " cells, family radius") if "_" in n else f"{n} cells"
+            ratios.append(f"{cells}, {kind}: the loop's work / the sweep's = {num(loop / sweep)}")
     runs = "; ".join(
         f"run {i + 1}: {r.get('time', '-')}, {r.get('machine', '-')}" for i, r in enumerate(used)
     )
     first = used[0]
+    family = newest("sweep1024_family")
     target = next((r["target"] for r in used if "target" in r), None)
     head = (
         f"*`python -m benchmarks.startup`; median (min-max) in seconds over the runs; {runs}; "
         f"scene: `{first['scene']}`; sweep: `{first['sweep']}`"
+        + (f"; family sweep: `{family['family_sweep']}`" if family else "")
         + (f"; fit target: {target}" if target else "")
         + f"; source: `benchmarks/results/startup.jsonl` ({len(recs)} records).*"
     )

@@ -16,7 +16,9 @@ the seconds of its work (after imports), and the process's wall time is timed fr
 - `sweep1024`, `loop1024`: the same at 32 x 32 cells over the same ranges (blocks of 256).
 - `sweep1024_family`, `loop1024_family`: 32 x 32 cells of the scene with a family radius
   (`FAMILY_RADIUS`, an exponential table) over its rate and P: a swept profile parameter.
-- `fit_lm`, `fit_varpro`: `fitting.fit` with `method="lm"` / the default `"varpro"` of a
+- `cli_fit_lm`, `cli_fit_varpro`: `jaxrod fit TARGET --method lm|varpro --out DIR` of the same
+  targets: the fit and its report (fit.toml, report.json, report.html, the PNGs).
+- `fit_lm`, `fit_varpro`: `fitting.fit` with the default `method="lm"` / `"varpro"` of a
   synthetic target this benchmark writes (`TARGET_*`: 40 points x 50 frames, a 5-knot radius,
   noise 1e-4 L), the fit's other defaults; the RMS error over L is reported beside the time. The
   warm run fits a second target of the same shapes (a user's next fit) from the cold run's cache.
@@ -102,6 +104,52 @@ print("RMS_OVER_L", res.rms / res.target.length, "LOSS", res.loss)
 """
 _WORK["fit_lm"] = _FIT.replace("%(method)s", "lm")
 _WORK["fit_varpro"] = _FIT.replace("%(method)s", "varpro")
+# the whole command, its report (fit.toml's round trip, identifiability, HTML, PNGs) included
+_CLI_FIT = r"""
+import json, os
+from fitting import cli
+out = sys.argv[1]
+assert cli.main([sys.argv[2], "--method", "%(method)s", "--out", out, "--no-progress"]) == 0
+report = json.load(open(os.path.join(out, "report.json")))
+print("RMS_OVER_L", report["rms"]["fraction_of_L"], "LOSS", report["loss"]["value"])
+"""
+_WORK["cli_fit_lm"] = _CLI_FIT.replace("%(method)s", "lm")
+_WORK["cli_fit_varpro"] = _CLI_FIT.replace("%(method)s", "varpro")
+
+# A batch of five targets of one shape and different difficulty (issue 28, item 4; `_batch_targets`)
+# as one `jaxrod fit` against the loop of five `jaxrod fit`s a user would write; each prints its
+# members' losses (summary.csv / report.json), so that the batch's can be compared with the loop's.
+_BATCH = r"""
+import csv, glob, json, os
+from fitting import cli
+files = sorted(glob.glob(os.path.join(os.path.dirname(sys.argv[2]), "batch-*.npz")))
+assert len(files) == 5, files
+assert cli.main([*files, "--out", sys.argv[1], "--no-progress", "--no-plots"]) == 0
+rows = list(csv.DictReader(open(os.path.join(sys.argv[1], "summary.csv"))))
+by_stem = {r["stem"]: float(r["loss"]) for r in rows}
+print("LOSSES", json.dumps([by_stem[os.path.basename(f)[:-4]] for f in files]))
+"""
+_SINGLES = r"""
+import glob, json, os
+from fitting import cli
+files = sorted(glob.glob(os.path.join(os.path.dirname(sys.argv[2]), "batch-*.npz")))
+losses = []
+for i, f in enumerate(files):
+    out = f"{sys.argv[1]}-{i}"
+    assert cli.main([f, "--out", out, "--no-progress", "--no-plots"]) == 0
+    losses.append(json.load(open(os.path.join(out, "report.json")))["loss"]["value"])
+print("LOSSES", json.dumps(losses))
+"""
+_WORK["batch5"] = _BATCH
+_WORK["singles5"] = _SINGLES
+#: the five: (log R at the 5 knots or a family radius, factor on E, noise / L, seed)
+BATCH_TARGETS = (
+    (TARGET_LOG_RADIUS, 1.6, 1e-4, 21),
+    (TARGET2_LOG_RADIUS, 1.0, 3e-4, 22),
+    ("exponential", 0.8, 3e-4, 23),  # R = 0.5 exp(-0.45 s) + 0.03: not a log-spline
+    ("gaussian", 2.5, 1e-3, 24),  # a bump at s = 0.8: not a log-spline, noisy
+    (tuple(v + 0.4 for v in TARGET_LOG_RADIUS), 1.0, 1e-4, 25),  # 1.5x thicker: stiffer
+)
 
 _WORK["sweep1024"] = (
     _WORK["sweep16"].replace("%(e_axis)s", E_AXIS_1024).replace("%(p_axis)s", P_AXIS_1024)
@@ -156,6 +204,31 @@ def _target(tmp: str, name: str = "target.npz", log_radius=TARGET_LOG_RADIUS, se
     return path
 
 
+def _batch_targets(tmp: str) -> None:
+    """Write `BATCH_TARGETS` (`batch-0.npz` ... `batch-4.npz`: 40 points x 50 frames each)."""
+    import jax
+    import numpy as np
+
+    import jaxrod
+    from fitting._synthetic import DEMO_LENGTH, DEMO_PERIOD, demo_scene, synthetic_target
+
+    jax.config.update("jax_enable_x64", True)
+    L, base = DEMO_LENGTH, demo_scene()
+    families = {
+        "exponential": jaxrod.Exponential(0.5, 0.45, 0.03),
+        "gaussian": jaxrod.Gaussian(0.25, 0.8, 0.4, -0.05, 0.3),
+    }
+    s = np.linspace(0.0, L, TARGET_POINTS)
+    t = np.linspace(0.0, DEMO_PERIOD, TARGET_FRAMES, endpoint=False)
+    for i, (radius, e, noise, seed) in enumerate(BATCH_TARGETS):
+        R = families[radius] if isinstance(radius, str) else jaxrod.LogSpline(np.asarray(radius), L)
+        rod = jaxrod.Rod(L, R, 1.0, e * float(base.rod.youngs_modulus))
+        data = synthetic_target(
+            jaxrod.Scene(rod, base.drive), s, t, noise=noise * L, seed=seed, period=DEMO_PERIOD
+        )
+        np.savez(os.path.join(tmp, f"batch-{i}.npz"), **data)
+
+
 def _run(kind: str, cache: str, tmp: str, target: str = "target.npz") -> dict:
     """One fresh process: its wall time and the seconds of its work."""
     out = os.path.join(tmp, f"{kind}-{time.monotonic_ns()}.zarr")
@@ -175,6 +248,8 @@ def _run(kind: str, cache: str, tmp: str, target: str = "target.npz") -> dict:
     words = proc.stdout.split()
     i = words.index("WORK")
     rec = {"wall_s": wall, "work_s": float(words[i + 1]), "setup_s": float(words[i + 3])}
+    if "LOSSES" in words:
+        rec["losses"] = json.loads(proc.stdout.split("LOSSES", 1)[1].splitlines()[0])
     if "RMS_OVER_L" in words:
         j = words.index("RMS_OVER_L")
         rec["rms_over_L"], rec["loss"] = float(words[j + 1]), float(words[j + 3])
@@ -196,7 +271,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="one run of `simulate` only")
     ap.add_argument(
         "--kinds",
-        default="simulate,sweep16,loop16,fit_lm,fit_varpro",
+        default="simulate,sweep16,loop16,fit_lm,fit_varpro,cli_fit_lm",
         help=f"comma-separated, of {', '.join(_WORK)} (default: all)",
     )
     args = ap.parse_args(argv)
@@ -207,15 +282,18 @@ def main(argv=None) -> int:
     runs = 1 if args.quick else args.runs
     raw = {k: {"cold": [], "warm": []} for k in kinds}
     with tempfile.TemporaryDirectory() as tmp:
-        if any(k.startswith("fit") for k in kinds):
+        if any("fit" in k for k in kinds):
             _target(tmp)
             _target(tmp, "target2.npz", TARGET2_LOG_RADIUS, seed=12)
+        if any(k in ("batch5", "singles5") for k in kinds):
+            _batch_targets(tmp)
         for r in range(runs):
             for kind in kinds:  # interleaved, so that the machine's load falls on all alike
                 cache = os.path.join(tmp, f"cache-{kind}-{r}")
                 for phase in ("cold", "warm"):
                     # a warm fit is the next target's (the same shapes, other numbers)
                     target = "target2.npz" if phase == "warm" else "target.npz"
+                    # (a batch: the same five targets, cold and warm)
                     rec = _run(kind, cache, tmp, target)
                     raw[kind][phase].append(rec)
                     print(kind, phase, json.dumps(rec), flush=True)
@@ -240,6 +318,8 @@ def main(argv=None) -> int:
             for field in ("wall_s", "work_s", "rms_over_L"):
                 if all(field in x for x in raw[kind][phase]):
                     row[f"{kind}_{phase}_{field}"] = _summary([x[field] for x in raw[kind][phase]])
+            if all("losses" in x for x in raw[kind][phase]):
+                row[f"{kind}_{phase}_losses"] = [x["losses"] for x in raw[kind][phase]]
     RESULTS.mkdir(exist_ok=True)
     name = "startup_quick" if args.quick else "startup"
     with open(RESULTS / f"{name}.jsonl", "a") as fh:
@@ -268,15 +348,19 @@ def main(argv=None) -> int:
         "loop1024": "loop of 1,024 `jaxrod.simulate`",
         "sweep1024_family": "1,024-cell `run_sweep`, family radius",
         "loop1024_family": "loop of 1,024 `jaxrod.simulate`, family radius",
-        "fit_lm": "`fitting.fit`, method lm",
-        "fit_varpro": "`fitting.fit`, method varpro (the default)",
+        "fit_lm": "`fitting.fit`, method lm (the default)",
+        "fit_varpro": "`fitting.fit`, method varpro",
+        "cli_fit_lm": "`jaxrod fit --method lm` (fit + report)",
+        "cli_fit_varpro": "`jaxrod fit --method varpro` (fit + report)",
+        "batch5": "`jaxrod fit` of 5 targets as one batch",
+        "singles5": "loop of 5 `jaxrod fit`s of the same targets",
     }
     for kind in kinds:
         lines.append(
             f"| {labels[kind]} | {cell(kind, 'cold', 'wall_s')} | {cell(kind, 'cold', 'work_s')} "
             f"| {cell(kind, 'warm', 'wall_s')} | {cell(kind, 'warm', 'work_s')} |"
         )
-    fits = [k for k in kinds if k.startswith("fit")]
+    fits = [k for k in kinds if "fit" in k]
     if fits:
         lines += ["", f"Fit target: {row['target']} (written by the benchmark, not a file here)."]
         lines.append(
@@ -291,6 +375,27 @@ def main(argv=None) -> int:
                     f"- {labels[kind]}, {phase}: RMS / L {100 * q['median']:.4f} % "
                     f"({100 * q['min']:.4f}-{100 * q['max']:.4f} %)"
                 )
+    if "batch5" in kinds:
+        lines += ["", "Batch targets (log R at the knots or a family, factor on E, noise / L, "
+                  f"seed): {BATCH_TARGETS}."]  # fmt: skip
+        one = row.get("fit_lm_cold_work_s") or row.get("cli_fit_lm_cold_work_s")
+        for phase in ("cold", "warm"):
+            b = row[f"batch5_{phase}_work_s"]["median"]
+            if one:
+                lines.append(
+                    f"- {phase}: the batch's work / one fit's (cold) = {b / one['median']:.2f}"
+                )
+            if "singles5" in kinds:
+                lo = row[f"singles5_{phase}_work_s"]["median"]
+                lines.append(f"- {phase}: the loop's work / the batch's = {lo / b:.2f}")
+                worst = max(
+                    abs(x / y - 1)
+                    for bl, sl in zip(
+                        row[f"batch5_{phase}_losses"], row[f"singles5_{phase}_losses"]
+                    )
+                    for x, y in zip(bl, sl)
+                )
+                lines.append(f"- {phase}: the largest |batch loss / single loss - 1| = {worst:.2e}")
     if "sweep1024_family" in kinds:
         lines += ["", f"Family sweep: {row['family_sweep']}."]
     for n in ("16", "1024", "1024_family"):

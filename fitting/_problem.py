@@ -97,13 +97,17 @@ class FitConfig:
         scheme: "continuous" or "prefix" (None: the base scene's).
         amplitude: "equation" or "appendix" (None: the base scene's).
         on: "auto" (centre-lines when the target has them), "centerline" or "tip".
-        method: "varpro" (gamma/delta solved by Gauss-Newton inside the loss, around Adam then
-            L-BFGS), "joint" (the same phases on all parameters at once) or "lm"
-            (Levenberg–Marquardt on all parameters from the data-driven start, forward-mode
-            Jacobian; no Adam/L-BFGS phases: `lm_steps` steps, then the polish).
+        method: "lm" (the default: Levenberg–Marquardt on all parameters from the data-driven
+            start, forward-mode Jacobian, each candidate's gamma/delta re-solved; one phase of at
+            most `lm_steps` steps a start), "varpro" (gamma/delta solved by Gauss-Newton inside
+            the loss, around Adam then L-BFGS, then the polish) or "joint" (those phases on all
+            parameters at once). On every target measured, lm reached the same or a lower loss
+            than varpro in a quarter to a half of its time (docs/how-to/fitting.md).
         starts: number of starts (the first from the data, the others perturbed).
-        adam_steps, adam_lr, lbfgs_steps: the two optax phases (0 skips a phase).
-        polish_steps: Levenberg–Marquardt steps on all parameters at the end (0 skips it).
+        adam_steps, adam_lr, lbfgs_steps: the two optax phases of varpro/joint (0 skips a
+            phase; unused by lm).
+        polish_steps: Levenberg–Marquardt steps on all parameters at the end of varpro/joint
+            (0 skips it; unused by lm).
         lm_steps: the most Levenberg–Marquardt steps of `method="lm"` (unused by the others).
         inner_steps: at most this many Gauss-Newton iterations of the variable projection per
             loss evaluation (warm-started; they stop once converged).
@@ -122,7 +126,7 @@ class FitConfig:
     scheme: str | None = None
     amplitude: str | None = None
     on: str = "auto"
-    method: str = "varpro"
+    method: str = "lm"
     starts: int = 2
     adam_steps: int = 60
     adam_lr: float = 0.03

@@ -3,7 +3,7 @@
     jaxrod fit TARGET.npz [--scene BASE] [--fit radius,gamma,delta,angle] [--knots K]
                [--radius-family logspline|constant|exponential|sinusoidal|gaussian]
                [--modes 1,2,3] [--scheme continuous|prefix] [--amplitude equation|appendix]
-               [--on auto|centerline|tip] [--method varpro|joint|lm] [--starts N]
+               [--on auto|centerline|tip] [--method lm|varpro|joint] [--starts N]
                [--adam-steps N] [--lbfgs-steps N] [--polish-steps N] [--lm-steps N] [--lr X]
                [--max-points N] [--seed N] [--out DIR] [--restart] [--force] [--max-steps N]
                [--no-plots] [--no-progress]
@@ -24,6 +24,9 @@ a folder that cannot be written, or one whose files would replace the target or 
 refused; a DIR that holds a different fit (another target, other options or base scene) is refused
 unless `--force` (which replaces it).
 
+Methods: `lm` (the default; `--lm-steps`) or `varpro`/`joint` (`--adam-steps`, `--lbfgs-steps`,
+`--polish-steps`, `--lr`); one method's step options with the other are refused, not ignored.
+
 Exit status: 0 success; 1 the fit failed (or a bug: the message says so); 2 bad input (a malformed
 target, a bad option, an unknown scene, a bad DIR); 4 stopped early by `--max-steps` (resume by
 running again); 130 interrupted (progress saved).
@@ -41,6 +44,44 @@ EXIT_INCOMPLETE = 4
 EXIT_INTERRUPTED = 130
 MAX_INT = 2**31 - 1  # step counts and sizes reach JAX as int32
 MAX_KNOTS = 1000  # a K-knot spline solves a (K-2) x (K-2) system at every evaluation
+
+
+#: The options of each method's phases (`FitConfig` field: option); the other method's refused.
+_PHASE_OPTIONS = {
+    "lm": {"lm_steps": "--lm-steps"},
+    "optax": {
+        "adam_steps": "--adam-steps",
+        "adam_lr": "--lr",
+        "lbfgs_steps": "--lbfgs-steps",
+        "polish_steps": "--polish-steps",
+    },
+}
+
+
+def _steps(args) -> dict:
+    """The given phase options as `FitConfig` fields (the rest at its defaults). An option of the
+    other method's phases is refused rather than silently unused: `--adam-steps` with `--method
+    lm` (the default), `--lm-steps` with varpro or joint."""
+    given = {
+        "lm_steps": args.lm_steps,
+        "adam_steps": args.adam_steps,
+        "adam_lr": args.lr,
+        "lbfgs_steps": args.lbfgs_steps,
+        "polish_steps": args.polish_steps,
+    }
+    from ._problem import FitConfigError
+
+    other = "optax" if args.method == "lm" else "lm"
+    wrong = [opt for f, opt in _PHASE_OPTIONS[other].items() if given[f] is not None]
+    if wrong:
+        uses = "--method varpro or joint" if other == "optax" else "--method lm"
+        default = " (the default)" if args.method == "lm" else ""
+        raise FitConfigError(
+            f"{', '.join(f'`{w}`' for w in wrong)}: for {uses}, not for --method "
+            f"{args.method}{default}; add "
+            f"{uses.split(' or ')[0]} to use {'them' if len(wrong) > 1 else 'it'}."
+        )
+    return {f: v for f, v in given.items() if v is not None}
 
 
 def _csv(text: str) -> list[str]:
@@ -97,9 +138,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--method",
         choices=("varpro", "joint", "lm"),
-        default="varpro",
-        help="gamma/delta by variable projection (default) or jointly, both around Adam and "
-        "L-BFGS; or lm: Levenberg-Marquardt on all parameters",
+        default="lm",
+        help="lm (default): Levenberg-Marquardt on all parameters; or Adam, L-BFGS and a "
+        "Gauss-Newton polish with gamma/delta by variable projection (varpro) or jointly",
     )
     p.add_argument(
         "--starts",
@@ -107,18 +148,22 @@ def parser() -> argparse.ArgumentParser:
         default=2,
         help="number of starts (default 2)",
     )
-    p.add_argument("--adam-steps", type=count, default=60)
-    p.add_argument("--lbfgs-steps", type=count, default=150)
+    # (None: not given; the phases' options of one method are refused with the other, `_steps`)
+    p.add_argument(
+        "--adam-steps", type=count, help="Adam steps of --method varpro/joint (default 60)"
+    )
+    p.add_argument(
+        "--lbfgs-steps", type=count, help="L-BFGS steps of --method varpro/joint (default 150)"
+    )
     p.add_argument(
         "--polish-steps",
         type=count,
-        default=30,
-        help="final Levenberg-Marquardt steps on all parameters (default 30)",
+        help="final Levenberg-Marquardt steps on all parameters of --method varpro/joint "
+        "(default 30)",
     )
     p.add_argument(
         "--lm-steps",
         type=count,
-        default=100,
         help="at most N Levenberg-Marquardt steps of --method lm (default 100)",
     )
     p.add_argument(
@@ -128,7 +173,9 @@ def parser() -> argparse.ArgumentParser:
         help="at most N Gauss-Newton steps of the variable projection per evaluation (default 10)",
     )
     p.add_argument(
-        "--lr", type=number(positive=True), default=0.03, help="Adam learning rate (default 0.03)"
+        "--lr",
+        type=number(positive=True),
+        help="Adam learning rate of --method varpro/joint (default 0.03)",
     )
     p.add_argument(
         "--max-points",
@@ -207,6 +254,7 @@ def _main(argv: list[str]) -> int:
                 modes = tuple(float(m) for m in _csv(args.modes))
             except ValueError as err:
                 raise FitConfigError(f"`--modes` must be numbers, got {args.modes!r}.") from err
+        steps = _steps(args)
         config = FitConfig(
             fit=tuple(_csv(args.fit)),
             radius_family=args.radius_family,
@@ -217,11 +265,7 @@ def _main(argv: list[str]) -> int:
             on=args.on,
             method=args.method,
             starts=args.starts,
-            adam_steps=args.adam_steps,
-            adam_lr=args.lr,
-            lbfgs_steps=args.lbfgs_steps,
-            polish_steps=args.polish_steps,
-            lm_steps=args.lm_steps,
+            **steps,
             inner_steps=args.inner_steps,
             max_points=args.max_points,
             seed=args.seed,

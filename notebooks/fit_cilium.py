@@ -76,7 +76,8 @@ plt.tight_layout()
 # %% [markdown]
 # ## The fit
 # `jaxrod fit` with three modes ($m = 1, 2, 3$, i.e. the first three harmonics of the beat), R(s) on
-# a 4-knot log-spline, $\gamma$/$\delta$ per mode by variable projection, and the base angle. The
+# a 4-knot log-spline, $\gamma$/$\delta$ per mode and the base angle, by Levenberg–Marquardt on all of
+# them (the default method; each candidate's $\gamma$/$\delta$ re-solved for its radius). The
 # structure (E, $\rho$) is the default nondimensional rod (sperm number 3 for $m = 1$); only R(s)'s
 # profile and the combination $E c^4/\rho$ matter, and the report says which of them the data fix.
 
@@ -97,20 +98,9 @@ args = [
     "--no-progress",
 ]
 if FAST:
-    args += [
-        "--starts",
-        "1",
-        "--adam-steps",
-        "10",
-        "--lbfgs-steps",
-        "15",
-        "--polish-steps",
-        "5",
-        "--max-points",
-        "21",
-    ]
+    args += ["--starts", "1", "--lm-steps", "12", "--max-points", "21"]
 else:
-    args += ["--starts", "2", "--adam-steps", "60", "--lbfgs-steps", "150", "--polish-steps", "30"]
+    args += ["--starts", "2"]
 print("jaxrod fit", " ".join(os.path.relpath(a, ROOT) if a.startswith(ROOT) else a for a in args))
 assert cli.main(args) == 0
 report = json.load(open(os.path.join(out_dir, "report.json")))

@@ -470,6 +470,7 @@ def test_fit_recovers_a_consistent_rod(tmp_path):
         knots=3,
         scheme="continuous",
         starts=1,
+        method="varpro",
         adam_steps=15,
         lbfgs_steps=40,
         polish_steps=10,

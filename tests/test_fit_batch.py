@@ -58,6 +58,8 @@ def test_batch_fit_recovers_each_target_and_reports_a_broken_one(tmp_path, capsy
         "3",
         "--starts",
         "1",
+        "--method",
+        "varpro",
         "--adam-steps",
         "0",
         "--lbfgs-steps",

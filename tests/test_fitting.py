@@ -49,6 +49,7 @@ CONFIG = fitting.FitConfig(
     knots=3,
     scheme="continuous",
     starts=1,
+    method="varpro",  # its three phases (the default, lm: test_lm_method_*)
     adam_steps=15,
     lbfgs_steps=40,
     polish_steps=10,
@@ -62,6 +63,8 @@ CLI_FLAGS = [
     "continuous",
     "--starts",
     "1",
+    "--method",
+    "varpro",
     "--adam-steps",
     "15",
     "--lbfgs-steps",
@@ -378,6 +381,7 @@ def test_tip_only_recovery_where_identifiable(tmp_path):
         on="tip",
         scheme="prefix",
         starts=1,
+        method="varpro",
         polish_steps=0,
     )
     res = fitting.fit(

@@ -437,7 +437,8 @@ def test_force_replaces_only_the_earlier_batchs_own_files(tmp_path, capsys):
 
 
 # the cheapest fit that writes every output: one parameter, one start, one L-BFGS step
-CHEAP_FIT = ["--fit", "stiffness", "--starts", "1", "--adam-steps", "0", "--lbfgs-steps", "1"]
+CHEAP_FIT = ["--fit", "stiffness", "--starts", "1", "--method", "varpro", "--adam-steps", "0"]
+CHEAP_FIT += ["--lbfgs-steps", "1"]
 CHEAP_FIT += ["--polish-steps", "0", "--no-plots", "--no-progress"]
 
 
@@ -521,7 +522,8 @@ def test_a_batch_resumed_in_another_order_resumes_each_target_from_its_own_state
         scene = demo.demo_scene(radius=jaxrod.LogSpline(logr, demo.DEMO_LENGTH))
         paths.append(tmp_path / f"t{i}.npz")
         np.savez(paths[-1], **synthetic_target(scene, s, t, noise=1e-3, seed=i, period=1.5))
-    options = ["--fit", "radius", "--knots", "3", "--starts", "1", "--adam-steps", "0"]
+    options = ["--fit", "radius", "--knots", "3", "--starts", "1", "--method", "varpro"]
+    options += ["--adam-steps", "0"]
     options += ["--lbfgs-steps", "6", "--polish-steps", "0", "--no-plots", "--no-progress"]
     resumed, fresh = tmp_path / "A", tmp_path / "B"
     assert run_fit(*paths, "--out", resumed, *options, "--max-steps", "3")[0] == 4
