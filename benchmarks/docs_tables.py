@@ -338,6 +338,8 @@ def startup() -> str:
         ("fit_lm", "`fitting.fit`, method lm, the default (warm: another target)"),
         ("fit_varpro", "`fitting.fit`, method varpro (warm: another target)"),
         ("cli_fit_lm", "`jaxrod fit` (fit + report), method lm (warm: another target)"),
+        ("batch5", "`jaxrod fit` of 5 targets as one batch (method lm; warm: the same)"),
+        ("singles5", "loop of 5 `jaxrod fit`s of the same 5 targets"),
     )
 
     def newest(key):  # each section from the newest run that measured it (`--kinds`)
@@ -367,6 +369,20 @@ def startup() -> str:
             sweep = r[f"sweep{n}_{kind}_work_s"]["median"]
             cells = n.replace("_family", " cells, family radius") if "_" in n else f"{n} cells"
             ratios.append(f"{cells}, {kind}: the loop's work / the sweep's = {num(loop / sweep)}")
+    batch, one, loop = newest("batch5"), newest("cli_fit_lm"), newest("singles5")
+    if batch and one:
+        b, o = batch["batch5_cold_work_s"]["median"], one["cli_fit_lm_cold_work_s"]["median"]
+        ratios.append(f"5-target batch, cold: its work / one `jaxrod fit`'s = {num(b / o)}")
+    if batch and loop:
+        b, lo = batch["batch5_cold_work_s"]["median"], loop["singles5_cold_work_s"]["median"]
+        ratios.append(f"cold: the loop's work / the batch's = {num(lo / b)}")
+        worst = max(
+            abs(x / y - 1)
+            for bl in batch["batch5_cold_losses"]
+            for sl in loop["singles5_cold_losses"]
+            for x, y in zip(bl, sl, strict=True)
+        )
+        ratios.append(f"each member's loss / its single fit's - 1: at most {worst:.1e}")
     runs = "; ".join(
         f"run {i + 1}: {r.get('time', '-')}, {r.get('machine', '-')}" for i, r in enumerate(used)
     )

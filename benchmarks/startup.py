@@ -124,10 +124,10 @@ import csv, glob, json, os
 from fitting import cli
 files = sorted(glob.glob(os.path.join(os.path.dirname(sys.argv[2]), "batch-*.npz")))
 assert len(files) == 5, files
-assert cli.main([*files, "--out", sys.argv[1], "--no-progress", "--no-plots"]) == 0
+assert cli.main([*files, "--out", sys.argv[1], "--no-progress"]) == 0
 rows = list(csv.DictReader(open(os.path.join(sys.argv[1], "summary.csv"))))
-by_stem = {r["stem"]: float(r["loss"]) for r in rows}
-print("LOSSES", json.dumps([by_stem[os.path.basename(f)[:-4]] for f in files]))
+by_path = {os.path.realpath(r["path"]): float(r["loss"]) for r in rows}
+print("LOSSES", json.dumps([by_path[os.path.realpath(f)] for f in files]))
 """
 _SINGLES = r"""
 import glob, json, os
@@ -136,7 +136,7 @@ files = sorted(glob.glob(os.path.join(os.path.dirname(sys.argv[2]), "batch-*.npz
 losses = []
 for i, f in enumerate(files):
     out = f"{sys.argv[1]}-{i}"
-    assert cli.main([f, "--out", out, "--no-progress", "--no-plots"]) == 0
+    assert cli.main([f, "--out", out, "--no-progress"]) == 0
     losses.append(json.load(open(os.path.join(out, "report.json")))["loss"]["value"])
 print("LOSSES", json.dumps(losses))
 """
@@ -378,7 +378,7 @@ def main(argv=None) -> int:
     if "batch5" in kinds:
         lines += ["", "Batch targets (log R at the knots or a family, factor on E, noise / L, "
                   f"seed): {BATCH_TARGETS}."]  # fmt: skip
-        one = row.get("fit_lm_cold_work_s") or row.get("cli_fit_lm_cold_work_s")
+        one = row.get("cli_fit_lm_cold_work_s")  # (one `jaxrod fit`, its report included)
         for phase in ("cold", "warm"):
             b = row[f"batch5_{phase}_work_s"]["median"]
             if one:

@@ -76,8 +76,8 @@ plt.tight_layout()
 # %% [markdown]
 # ## The fit
 # `jaxrod fit` with three modes ($m = 1, 2, 3$, i.e. the first three harmonics of the beat), R(s) on
-# a 4-knot log-spline, $\gamma$/$\delta$ per mode and the base angle, by Levenberg–Marquardt on all of
-# them (the default method; each candidate's $\gamma$/$\delta$ re-solved for its radius). The
+# a 4-knot log-spline, $\gamma$/$\delta$ per mode and the base angle, by Levenberg–Marquardt on
+# all of them (the default method; each candidate's $\gamma$/$\delta$ re-solved for its radius). The
 # structure (E, $\rho$) is the default nondimensional rod (sperm number 3 for $m = 1$); only R(s)'s
 # profile and the combination $E c^4/\rho$ matter, and the report says which of them the data fix.
 

@@ -12,10 +12,10 @@ The budgets come from the design, one program per distinct structure and shape:
 - a sweep: one cell program for its blocks, which also runs the probe cells that choose the
   panels (`jaxrod.sweep._runner`), and one more only if the probes need more panels than
   `PROBE_PANELS`; a second sweep of the same scene at other axis values: none.
-
-(A fit is not counted here: compiling one takes minutes on two cores. Measured by hand on
-`fitting.demo`'s target with 3+3+2 steps: 40 programs, about 20 of them eager one-operation
-programs; see the issue.)
+- a fit (method lm, the default): its step once, which also makes the start; another target of
+  the same shapes: none at all (every program takes the problem as an argument). The rest of a
+  first fit (the final loss, the theta basis of the start, the panel choice's simulation and a
+  few eager one-operation programs) is not budgeted one by one.
 """
 
 import contextlib
@@ -110,3 +110,29 @@ def test_a_sweep_compiles_one_cell_program(tmp_path):
         other = run_sweep(spec, plan(0.7), tmp_path / "b.zarr", progress=False)
     assert other.valid == 4 and other.quad_panels == report.quad_panels
     assert again == [], again
+
+
+def test_a_fit_compiles_its_step_once_and_another_target_nothing(tmp_path):
+    """`fitting.fit` (method lm, the default): the Levenberg–Marquardt step is one program, which
+    also makes the start (no init program of its own); a second target of the same shapes (other
+    noise) compiles nothing at all, since every program takes the problem as an argument."""
+    import numpy as np
+
+    import fitting
+    from fitting.demo import demo_target
+
+    config = fitting.FitConfig(
+        fit=("radius", "gamma", "delta"), knots=3, starts=1, lm_steps=2, scheme="continuous"
+    )
+    paths = []
+    for seed in (3, 4):
+        paths.append(tmp_path / f"t{seed}.npz")
+        np.savez(paths[-1], **demo_target(seed=seed))
+    with compiled() as first:
+        fitting.fit(paths[0], config, progress=False)
+    assert first.count("jit(lm_method_step)") == 1, first
+    assert not [n for n in first if "init" in n], first
+    with compiled() as second:
+        res = fitting.fit(paths[1], config, progress=False)
+    assert second == [], second
+    assert res.traces == {"lm.step": 0}, res.traces
