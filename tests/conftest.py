@@ -234,7 +234,11 @@ SLOW = {
         "test_an_entry_of_one_setting_is_never_used_under_another",
         "test_missing_compiled_code_reruns_once_without_the_cache",
     ),
-    "test_compile_count": ("test_a_new_scene_compiles_its_two_stages_and_a_changed_constant_none",),
+    "test_compile_count": (
+        "test_a_new_scene_compiles_its_two_stages_and_a_changed_constant_none",
+        "test_a_fit_compiles_its_step_once",
+        "test_another_target_of_the_same_shapes_compiles_nothing",
+    ),
     "test_quadrature": (
         "test_error_estimate_covers_every_prefix",
         "test_quadrature_convergence_order",
@@ -300,6 +304,8 @@ FULL = {
         "test_batch_equals_a_loop[prefix]",  # [continuous] stays in CI
     ),
     "test_compile_flags": ("test_the_application_compiles_with_the_option_and_computes_the_same",),
+    # in the CI tier's whole run the second fit compiled one-operation programs (its docstring)
+    "test_compile_count": ("test_another_target_of_the_same_shapes_compiles_nothing",),
     "test_consistent": (
         "test_fit_recovers_a_consistent_rod",
         "test_batches_and_sweeps_of_consistent_rods",

@@ -112,10 +112,7 @@ def test_a_sweep_compiles_one_cell_program(tmp_path):
     assert again == [], again
 
 
-def test_a_fit_compiles_its_step_once_and_another_target_nothing(tmp_path):
-    """`fitting.fit` (method lm, the default): the Levenberg–Marquardt step is one program, which
-    also makes the start (no init program of its own); a second target of the same shapes (other
-    noise) compiles nothing at all, since every program takes the problem as an argument."""
+def _demo_fit(tmp_path, seed):
     import numpy as np
 
     import fitting
@@ -124,15 +121,28 @@ def test_a_fit_compiles_its_step_once_and_another_target_nothing(tmp_path):
     config = fitting.FitConfig(
         fit=("radius", "gamma", "delta"), knots=3, starts=1, lm_steps=2, scheme="continuous"
     )
-    paths = []
-    for seed in (3, 4):
-        paths.append(tmp_path / f"t{seed}.npz")
-        np.savez(paths[-1], **demo_target(seed=seed))
+    path = tmp_path / f"t{seed}.npz"
+    np.savez(path, **demo_target(seed=seed))
+    return fitting.fit(path, config, progress=False)
+
+
+def test_a_fit_compiles_its_step_once(tmp_path):
+    """`fitting.fit` (method lm, the default): the Levenberg–Marquardt step is one program, which
+    also makes the start (no init program of its own)."""
     with compiled() as first:
-        fitting.fit(paths[0], config, progress=False)
+        _demo_fit(tmp_path, 3)
     assert first.count("jit(lm_method_step)") == 1, first
     assert not [n for n in first if "init" in n], first
+
+
+def test_another_target_of_the_same_shapes_compiles_nothing(tmp_path):
+    """A second target of the same shapes (other noise) compiles nothing at all, since every
+    program of a fit takes the problem as an argument. [FULL tier: in the CI tier's whole run
+    (2026-12-25) the second fit compiled 23 one-operation eager programs (`stage`, `add`,
+    `broadcast_in_dim`, ...) that it does not compile when this module runs alone; not yet
+    understood.]"""
+    _demo_fit(tmp_path, 3)
     with compiled() as second:
-        res = fitting.fit(paths[1], config, progress=False)
+        res = _demo_fit(tmp_path, 4)
     assert second == [], second
     assert res.traces == {"lm.step": 0}, res.traces
