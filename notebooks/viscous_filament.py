@@ -319,7 +319,7 @@ sizes = dict(adam_steps=15, lbfgs_steps=40, polish_steps=10) if FAST else {}
 
 
 def measure(fit):
-    config = fitting.FitConfig(fit=fit, scheme="continuous", starts=1, **sizes)
+    config = fitting.FitConfig(fit=fit, scheme="continuous", starts=1, method="varpro", **sizes)
     res = fitting.fit(target_path, config, base_scene=start_scene, progress=False)
     analysis = _uncertainty.analyse(res.problem, res.params)
     return res, dict(zip(analysis["names"], analysis["se"], strict=True))
