@@ -471,7 +471,7 @@ def _residuals_and_jacobian(problem: Problem, unravel, x):
 def lm_method_start(problem: Problem, params: dict, damping: float = 1e-3, xp=np) -> LMState:
     """A fresh `LMState` at `params` (every fitted parameter), its residuals and Jacobian zero
     placeholders: no model evaluation. The first `lm_method_step` re-solves its gamma/delta and
-    forms them (`lm_method_init`), so a fit's start runs the step's program rather than a
+    forms them, so a fit's start runs the step's program rather than a
     program of its own (one compilation fewer; issue 28). With `xp=np` (a single fit's host
     call) nothing is compiled here; `xp=jnp` under `vmap` (a batch's)."""
     leaves = jax.tree.leaves(params)
@@ -492,14 +492,6 @@ def lm_method_start(problem: Problem, params: dict, damping: float = 1e-3, xp=np
         steps=zero,
         fresh=xp.asarray(True),
     )
-
-
-def lm_method_init(
-    problem: Problem, params: dict, damping: float = 1e-3, inner_steps: int = 10
-) -> LMState:
-    """The state of `method="lm"` at `params` (every fitted parameter; gamma/delta re-solved):
-    `lm_method_step` from `lm_method_start`."""
-    return lm_method_step(problem, lm_method_start(problem, params, damping), inner_steps)
 
 
 def _project(problem: Problem, unravel, x, inner_steps: int):
